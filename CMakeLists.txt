@@ -1,0 +1,33 @@
+cmake_minimum_required(VERSION 3.25)
+project(behave VERSION 0.1.0 DESCRIPTION "Speech-driven facial behaviour for virtual agents" LANGUAGES C CXX)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+
+option(BEHAVE_BUILD_TESTS "Build the tests" ON)
+option(BEHAVE_BUILD_BENCH "Build the benchmarks" ON)
+set(BEHAVE_SANITIZE "" CACHE STRING "Sanitizers to build with, e.g. address,undefined")
+
+include(cmake/BehaveOptions.cmake)
+include(cmake/BehaveDeps.cmake)
+include(cmake/BehaveVersion.cmake)
+
+add_subdirectory(features)
+add_subdirectory(core)
+add_subdirectory(config)
+add_subdirectory(net)
+add_subdirectory(tools)
+
+if(BEHAVE_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(BEHAVE_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# The README's test command: installs what is missing, builds, and runs every test with CTest
+# (Release build), then the input-handling tests again under ASan + UBSan. Exits non-zero if
+# any test fails.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+jobs=$(nproc)
+
+bash scripts/setup.sh
+
+echo "== Release build and the whole suite"
+cmake --preset release >/dev/null
+cmake --build --preset release --parallel "$jobs"
+ctest --preset release --parallel "$jobs"
+
+echo "== ASan + UBSan build: tests labelled 'sanitize'"
+cmake --preset asan >/dev/null
+cmake --build --preset asan --parallel "$jobs" --target behave test_features_unit test_modules_unit test_cli
+ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+  ctest --preset asan --parallel "$jobs"

@@ -1,0 +1,38 @@
+# Tests: GoogleTest binaries run by CTest, labelled by layer. Label "sanitize" marks the tests
+# that the ASan/UBSan build (preset asan) runs too.
+include(GoogleTest)
+
+add_library(behave_test_support STATIC support/wav.cpp support/lld_compare.cpp support/process.cpp)
+target_include_directories(behave_test_support PUBLIC support)
+target_compile_definitions(behave_test_support PUBLIC BEHAVE_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
+                                                      BEHAVE_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+target_link_libraries(behave_test_support PUBLIC behave_defaults PkgConfig::SNDFILE GTest::gtest)
+
+function(behave_test name)
+  cmake_parse_arguments(T "" "" "SOURCES;LIBS;LABELS" ${ARGN})
+  add_executable(${name} ${T_SOURCES})
+  target_link_libraries(${name} PRIVATE behave_test_support GTest::gtest_main ${T_LIBS})
+  gtest_discover_tests(${name} PROPERTIES LABELS "${T_LABELS}" DISCOVERY_TIMEOUT 60)
+endfunction()
+
+behave_test(test_features_unit
+  SOURCES unit/test_dsp.cpp unit/test_features_synthetic.cpp unit/test_streaming.cpp unit/test_audio.cpp
+  LIBS behave::features
+  LABELS "unit;sanitize")
+target_include_directories(test_features_unit PRIVATE ${CMAKE_SOURCE_DIR}/features/src)
+
+behave_test(test_features_golden
+  SOURCES golden/test_parity.cpp golden/test_synthetic_reference.cpp
+  LIBS behave::features
+  LABELS "golden")
+
+behave_test(test_modules_unit
+  SOURCES unit/test_core_channels.cpp unit/test_config_reader.cpp unit/test_net_udp_audio.cpp
+  LIBS behave::core behave::config behave::net
+  LABELS "unit;sanitize")
+
+behave_test(test_cli
+  SOURCES cli/test_cli_features.cpp
+  LIBS behave::features
+  LABELS "cli;sanitize")
+add_dependencies(test_cli behave)

@@ -1,0 +1,38 @@
+// behave: the command-line tool (features now; generate, train, evaluate, rules later).
+#include <CLI/CLI.hpp>
+
+#include <cstdio>
+#include <string>
+
+#include "behave/features/extractor.hpp"
+#include "behave/version.hpp"
+#include "features_cmd.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app{"behave: speech-driven facial behaviour (AUs, head rotation, gaze) for virtual agents"};
+  app.require_subcommand(1);
+  const std::string version = std::string("behave ") + behave::kVersion + " (git " + behave::kGitRevision +
+                              (behave::kGitDirty ? ", modified" : "") + "), feature extractor " +
+                              std::string(behave::features::kExtractorName) + " " +
+                              std::string(behave::features::kExtractorVersion);
+  app.set_version_flag("-V,--version", version);
+  app.footer("Run `behave COMMAND --help` for the options of a command.");
+  int exit_code = 0;
+  behave::tools::add_features_command(app, exit_code);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    app.exit(e);
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "behave: %s\n", e.what());
+    return 1;
+  }
+  return exit_code;
+}
