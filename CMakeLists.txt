@@ -12,6 +12,8 @@ set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 
 option(BEHAVE_BUILD_TESTS "Build the tests" ON)
 option(BEHAVE_BUILD_BENCH "Build the benchmarks" ON)
+set(BEHAVE_FFT "fftw" CACHE STRING "FFT library: fftw (FFTW3, GPL, fastest) or kissfft (BSD)")
+set_property(CACHE BEHAVE_FFT PROPERTY STRINGS fftw kissfft)
 set(BEHAVE_SANITIZE "" CACHE STRING "Sanitizers to build with, e.g. address,undefined")
 
 include(cmake/BehaveOptions.cmake)

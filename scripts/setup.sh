@@ -10,9 +10,7 @@ PACKAGES=(
   # neural networks, with OpenBLAS as the BLAS (the reference BLAS is 7-9x slower)
   libtorch-dev libopenblas0-pthread
   # audio: microphone, files, resampling, FFT
-  portaudio19-dev libsndfile1-dev libsoxr-dev libkissfft-dev
-  # linear algebra (polynomial roots, small matrices)
-  libeigen3-dev
+  portaudio19-dev libsndfile1-dev libsoxr-dev libfftw3-dev libkissfft-dev
   # networking
   libboost-dev libzmq3-dev cppzmq-dev
   # configuration, logging, command line, service

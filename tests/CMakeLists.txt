@@ -1,5 +1,6 @@
-# Tests: GoogleTest binaries run by CTest, labelled by layer. Label "sanitize" marks the tests
-# that the ASan/UBSan build (preset asan) runs too.
+# Tests: GoogleTest binaries run by CTest, labelled by layer: unit, golden (openSMILE parity),
+# cli (the programs run as a user runs them). scripts/test.sh runs them all in the Release build
+# and again in the ASan/UBSan build (preset asan).
 include(GoogleTest)
 
 add_library(behave_test_support STATIC support/wav.cpp support/lld_compare.cpp support/process.cpp)
@@ -18,7 +19,7 @@ endfunction()
 behave_test(test_features_unit
   SOURCES unit/test_dsp.cpp unit/test_features_synthetic.cpp unit/test_streaming.cpp unit/test_audio.cpp
   LIBS behave::features
-  LABELS "unit;sanitize")
+  LABELS "unit")
 target_include_directories(test_features_unit PRIVATE ${CMAKE_SOURCE_DIR}/features/src)
 
 behave_test(test_features_golden
@@ -29,10 +30,10 @@ behave_test(test_features_golden
 behave_test(test_modules_unit
   SOURCES unit/test_core_channels.cpp unit/test_config_reader.cpp unit/test_net_udp_audio.cpp
   LIBS behave::core behave::config behave::net
-  LABELS "unit;sanitize")
+  LABELS "unit")
 
 behave_test(test_cli
   SOURCES cli/test_cli_features.cpp
   LIBS behave::features
-  LABELS "cli;sanitize")
+  LABELS "cli")
 add_dependencies(test_cli behave)

@@ -14,7 +14,7 @@ int main(int argc, char** argv) {
   const std::string version = std::string("behave ") + behave::kVersion + " (git " + behave::kGitRevision +
                               (behave::kGitDirty ? ", modified" : "") + "), feature extractor " +
                               std::string(behave::features::kExtractorName) + " " +
-                              std::string(behave::features::kExtractorVersion);
+                              std::string(behave::features::kExtractorVersion) + " (FFT: " + behave::features::fft_library() + ")";
   app.set_version_flag("-V,--version", version);
   app.footer("Run `behave COMMAND --help` for the options of a command.");
   int exit_code = 0;

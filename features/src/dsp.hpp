@@ -26,6 +26,9 @@ const std::vector<float>& gauss960();
 
 // Real-input FFT of fixed size n (even): n real samples in, n/2+1 complex bins out,
 // X_k = Σ x[i]·e^(−j2πki/n), not normalised.
+// The FFT library this build uses ("FFTW3" or "KissFFT"; CMake option BEHAVE_FFT).
+const char* fft_backend();
+
 class RealFft {
  public:
   explicit RealFft(int n);
@@ -34,6 +37,10 @@ class RealFft {
   RealFft& operator=(const RealFft&) = delete;
   int size() const { return n_; }
   void forward(const float* in, std::complex<float>* out);
+  // In place: write the n inputs into input(), call forward(), read n/2+1 bins from output().
+  float* input();
+  const std::complex<float>* output() const;
+  void forward();
 
  private:
   int n_;
@@ -56,18 +63,19 @@ class BranchAnalyser {
   void analyse(const float* x, Spectrum& out);
   int frame_len() const { return frame_len_; }
   int bins() const { return fft_.size() / 2 + 1; }
+  // √(mean of the squared windowed samples) of the last analysed frame: for the 60 ms branch,
+  // the energy-gate value of features.md §4.1 step 4.
+  float windowed_rms() const { return rms_; }
 
  private:
   int frame_len_;
   const std::vector<float>& window_;
   RealFft fft_;
-  std::vector<float> buf_;
+  float rms_ = 0.0f;
 };
 
 BranchAnalyser make_analyser20();
 BranchAnalyser make_analyser60();
 
-// RMS of the Gaussian-windowed 60 ms frame: √(mean (w[i]·x[i])²) (features.md §4.1 step 4).
-float energy60(const float* x960);
 
 }  // namespace behave::features::dsp

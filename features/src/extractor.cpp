@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <complex>
 #include <deque>
 #include <stdexcept>
 #include <string>
@@ -15,6 +16,8 @@
 #include "voice.hpp"
 
 namespace behave::features {
+
+const char* fft_library() { return dsp::fft_backend(); }
 
 const std::array<std::string, kNumLld>& lld_names() {
   static const std::array<std::string, kNumLld> names = {
@@ -105,7 +108,9 @@ struct Extractor::Impl {
   struct Raw20 {
     float loudness;
     std::array<float, 4> mfcc;
-    float f3;
+    // The low bins of the complex spectrum, kept until the F0 decision: F3 is computed only
+    // for voiced frames, the only ones whose H1-A3 uses it (features.md §4.6).
+    std::array<std::complex<float>, detail::FormantF3::kResynthBins> low_bins;
   };
   std::deque<Raw20> raw20;  // 20 ms frames raw20_begin, …
   std::int64_t raw20_begin = 0;
@@ -155,7 +160,7 @@ void Extractor::Impl::analyse() {
     a20.analyse(x, s20);
     Raw20 r{};
     mel.compute(s20.mag.data(), r.loudness, r.mfcc);
-    r.f3 = formant(s20.X.data());
+    std::copy_n(s20.X.begin(), r.low_bins.size(), r.low_bins.begin());
     raw20.push_back(r);
     ++next20;
   }
@@ -168,7 +173,7 @@ void Extractor::Impl::analyse() {
       mag_pool.pop_back();
     }
     p.mag.assign(s60.mag.begin(), s60.mag.end());
-    p.energy = dsp::energy60(x);
+    p.energy = a60.windowed_rms();
     viterbi.push(shs(p.mag.data()));
     pending60.push_back(std::move(p));
     ++next60;
@@ -185,7 +190,8 @@ void Extractor::Impl::drain_viterbi() {
     const float f0_gated = p.energy > kEnergyGate ? f0 : 0.0f;
     const float shim = shimmer.process(m, f0_gated, buf.data(), buf_begin,
                                        static_cast<std::int64_t>(buf.size()));
-    const float f3 = raw20.at(static_cast<std::size_t>(m - raw20_begin)).f3;
+    const float f3 =
+        f0_gated > 0.0f ? formant(raw20.at(static_cast<std::size_t>(m - raw20_begin)).low_bins.data()) : 0.0f;
     const detail::HarmonicLevels h = detail::harmonics(f0_gated, p.mag.data(), f3);
     raw60.push_back({semitones(f0_gated), shim, h.h1h2, h.h1a3});
     mag_pool.push_back(std::move(p.mag));

@@ -24,7 +24,8 @@ constexpr int kSegs = 8;
 constexpr int kSegLen = 64;  // kSegs·kSegLen = 512 = kN − 1
 static_assert(kSegs * kSegLen == kN - 1);
 
-// Viterbi weights (§4.1 step 3), including the quirk wTvvd = wTvv = 10.
+// Viterbi weights (§4.1 step 3), including the quirk wTvvd = wTvv = 10 (the weight setter
+// copies wTvv into wTvvd; the configured 5 is never used).
 constexpr double kVoicingThr = 0.7;
 constexpr double kWLocal = 2.0, kWTvv = 10.0, kWTvvd = 10.0, kWTvuv = 10.0, kWThr = 4.0,
                  kWRange = 1.0;
@@ -125,11 +126,12 @@ void ShsPitch::log_spectrum(const float* mag) {
   // 1.1 Peak enhancement (§4.1 step 1.1). Local maxima of the raw spectrum: bin 0 if A_0 > A_1,
   // k = 1…511 if A_k > A_{k−1} and A_k ≥ A_{k+1}, bin 512 if A_512 > A_511. Between consecutive
   // maxima p < q the bins p+3 … q−3 are zeroed, i.e. every bin strictly between the first and
-  // the last maximum with no maximum within ±2. With exactly one maximum, bins 3… are zeroed.
+  // the last maximum with no maximum within ±2. Quirk: with exactly one maximum, bins 3… are
+  // zeroed wherever that maximum is.
   a_[0] = 0.0f;
   std::copy(mag, mag + kN, a_.begin() + 1);
   m_[2] = a_[1] > a_[2];
-  for (int k = 1; k < kN - 1; ++k) m_[k + 2] = (a_[k + 1] > a_[k]) & (a_[k + 1] >= a_[k + 2]);
+  for (int k = 1; k < kN - 1; ++k) m_[k + 2] = int{a_[k + 1] > a_[k]} & int{a_[k + 1] >= a_[k + 2]};
   m_[kN + 1] = a_[kN] > a_[kN - 1];
   int first = 0, last = kN - 1;
   while (first < kN && !m_[first + 2]) ++first;
@@ -225,7 +227,7 @@ PitchCandidates ShsPitch::shs() {
 
   // 2.2 Candidates: the 6 largest strict local maxima, descending; ties keep the earlier peak.
   // The maxima are first listed without branches (their pattern is unpredictable).
-  for (int j = 1; j < kPad - 1; ++j) pk_[j] = (s_[j] > s_[j - 1]) & (s_[j] > s_[j + 1]);
+  for (int j = 1; j < kPad - 1; ++j) pk_[j] = int{s_[j] > s_[j - 1]} & int{s_[j] > s_[j + 1]};
   int npk = 0;
   for (int j = 1; j < kN - 1; ++j) {
     const int is_peak = pk_[j];
@@ -248,7 +250,10 @@ PitchCandidates ShsPitch::shs() {
 
   // 2.3 Parabola through the three points (abscissae v) → vertex (v*, S*), F = 2^v*,
   // voicing p = 1 − mean(S)/S*; 2.4 range filter [55, 1000] Hz, survivors moved up,
-  // the best-scoring one swapped to the front.
+  // the best-scoring one swapped to the front. The vertex is computed in double: the
+  // absolute-abscissa fit cancels badly in float (tested: gross errors against the reference).
+  // Whether the best one is swapped or rotated to the front never changed an output on the
+  // reference files (the case occurs ~40 times).
   PitchCandidates out;
   int m = 0;
   for (int c = 0; c < n; ++c) {
@@ -326,7 +331,8 @@ void PitchViterbi::push(const PitchCandidates& c) {
   Frame& fr = at(t);
   fr.f = c.f;
 
-  // Local costs (§4.1 step 3).
+  // Local costs (§4.1 step 3): 2·(−ln p′ + 4·[p′ < 0.7]) + g(f) with p′ = clamp(p, 0.01, 1);
+  // U costs 8 if any slot has p ≥ 0.7, else 0.
   std::array<double, kStates> local{};
   bool any_voiced = false;
   for (int i = 0; i < kPitchCandidates; ++i) {
@@ -344,7 +350,7 @@ void PitchViterbi::push(const PitchCandidates& c) {
   local[kU] = any_voiced ? kWLocal * kWThr : 0.0;
 
   if (t == 0) {
-    cost_ = local;
+    cost_ = local;  // the first frame has local costs only
     fr.back.fill(0);
   } else {
     const Frame& pf = at(t - 1);
@@ -357,6 +363,8 @@ void PitchViterbi::push(const PitchCandidates& c) {
       for (int j = 0; j < kStates; ++j) {
         double tc;
         if (i < kU && j < kU) {
+          // Voiced → voiced: 999 with an empty slot (lastChange untouched), else the
+          // log-frequency change plus its change against the global lastChange (wTvvd = 10).
           const float fi = c.f[i], fj = pf.f[j];
           if (fi == 0.0f || fj == 0.0f) {
             tc = kCostEmpty;
@@ -366,13 +374,13 @@ void PitchViterbi::push(const PitchCandidates& c) {
             last_change_ = r;
           }
         } else if (i < kU || j < kU) {
-          tc = kWTvuv;
+          tc = kWTvuv;  // voiced ↔ unvoiced
           last_change_ = 0.0;
         } else {
-          tc = kCostUU;
+          tc = kCostUU;  // quirk: 1.0, not wTuu = 0 (§4.1 step 3)
         }
         const double d = tc + cost_[j];
-        if (j == 0 || d < best) {
+        if (j == 0 || d < best) {  // strict <: the first minimum wins
           best = d;
           arg = j;
         }

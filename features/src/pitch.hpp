@@ -1,12 +1,15 @@
 // F0 of the "60 ms" branch: log-frequency spectrum + sub-harmonic summation (features.md §4.1
 // steps 1–2) and the streaming Viterbi smoother with openSMILE's quirks (step 3).
 // Thread safety: ShsPitch is immutable after construction apart from its scratch buffers
-// (one per thread); a PitchViterbi belongs to one stream.
-// Allocation: both classes allocate only in their constructors (PitchViterbi also when the
-// caller lets decided frames pile up without popping them, see push()).
+// (one per thread; the constant tables are shared and built once, thread-safely); a
+// PitchViterbi belongs to one stream.
+// Allocation: none per frame. ShsPitch holds its scratch inline (~26 KB, no heap);
+// PitchViterbi allocates its ring in the constructor, and again only if the caller lets
+// decided frames pile up without popping them (see push()).
 #pragma once
 
 #include <array>
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 
@@ -26,6 +29,7 @@ class ShsPitch {
   // mag: the 513 magnitudes A_k of the 60 ms branch (not normalised).
   PitchCandidates operator()(const float* mag);
 
+  // Sizes of the scratch arrays (public only so that pitch.cpp's tables can use them).
   static constexpr int kPoints = 513;  // bins of the 60 ms spectrum = points of the log axis
   static constexpr int kPad = 520;     // kPoints rounded up to a multiple of 8 (vector loops)
   static constexpr int kTail = 248;    // zeros past the log axis, ≥ largest harmonic offset 240
@@ -50,6 +54,9 @@ class ShsPitch {
 // Decision rule (features.md §4.1 step 3): after each push, every frame up to the point where
 // the back-pointer paths of all 7 current states agree is decided; if buffer_len frames are
 // still undecided, the oldest is forced from the current lowest-cost path (lag ≤ buffer_len−1).
+// Lag after push(frame t), measured as t − (last decided frame): ≥ 1; on the reference speech
+// 1 for ~35 % of frames, 2 for ~56 %, ≤ 4 for 99.5 %, at most 7. Until the forced decision
+// kicks in the decided values do not depend on buffer_len (≥ 5 reproduces 40 on libri_all).
 class PitchViterbi {
  public:
   explicit PitchViterbi(int buffer_len = 40);
@@ -57,7 +64,8 @@ class PitchViterbi {
   // Pop the decided frames after each push; if they pile up, the internal queue grows.
   void push(const PitchCandidates& c);
   // End of input: decide every remaining frame along the lowest-cost path. Further pushes
-  // continue the same stream (the costs are not reset).
+  // continue the same stream (the costs are not reset). This is the spec's flush; it does
+  // not imitate openSMILE's end-of-input artefacts (features.md §3: rows after K−4).
   void flush();
   // Decided frames, in frame order, not yet popped: F0 in Hz, 0 = unvoiced.
   bool pop(float& f0_hz);

@@ -8,8 +8,7 @@ namespace behave::features::detail {
 
 namespace {
 
-constexpr int kBins = 257;          // 20 ms branch, 31.25 Hz apart (§3)
-constexpr double kBinHz = 31.25;
+constexpr double kBinHz = 31.25;    // 20 ms branch: 257 bins of a 512-point FFT at 16 kHz (§3)
 constexpr double kLoHz = 20.0;      // filterbank range (§4.3 step 2)
 constexpr double kHiHz = 8000.0;
 constexpr float kBandFloor = 9.3e-10f;     // cPlp floor (§4.3 step 3)
@@ -45,7 +44,6 @@ MelFeatures::MelFeatures() {
   const int klo = static_cast<int>(std::lround(kLoHz / kBinHz)) + 1;   // 2
   const int khi = static_cast<int>(std::lround(kHiHz / kBinHz)) - 1;   // 255
 
-  w_.clear();
   for (int b = 0; b < kBands; ++b) {
     off_[b] = static_cast<int>(w_.size());
     k0_[b] = -1;
@@ -310,133 +308,172 @@ bool hessenberg_eigenvalues(Hess& A, std::array<double, kP>& wr, std::array<doub
   return true;
 }
 
-// Roots of the monic real polynomial c[0]·z^n + … + c[n] (c[0] = 1, n = kP) by Bairstow's method:
-// quadratic factors z² − u·z − v found one at a time on the deflated polynomial, each polished
-// on the full polynomial before deflating. Real arithmetic only, ~10× cheaper than the QR
-// iteration. Returns false (the caller then falls back to hessenberg_eigenvalues) if a factor
-// does not converge or the product of the factors does not reproduce c.
-bool bairstow_roots(const std::array<double, kP + 1>& c, std::array<double, kP>& wr, std::array<double, kP>& wi) {
-  // One Newton step of Bairstow on q[0…n] (n ≥ 3) for the factor z² − u z − v; returns the
-  // size of the step, or −1 if the Jacobian is singular. b receives the quotient.
-  const auto step = [](const double* q, int n, double& u, double& v, double* b) {
-    double d[kP + 1];
-    b[0] = q[0];
-    b[1] = q[1] + u * b[0];
-    d[0] = b[0];
-    d[1] = b[1] + u * d[0];
-    for (int k = 2; k <= n; ++k) {
-      b[k] = q[k] + u * b[k - 1] + v * b[k - 2];
-      if (k < n) d[k] = b[k] + u * d[k - 1] + v * d[k - 2];
-    }
-    const double det = d[n - 2] * d[n - 2] - d[n - 1] * d[n - 3];
-    if (det == 0.0 || !std::isfinite(det)) return -1.0;
-    const double du = (-b[n - 1] * d[n - 2] + b[n] * d[n - 3]) / det;
-    const double dv = (-b[n] * d[n - 2] + b[n - 1] * d[n - 1]) / det;
-    u += du;
-    v += dv;
-    return std::fabs(du) + std::fabs(dv);
-  };
-  const auto add_quadratic = [&](double u, double v, int& nr) {
-    const double disc = u * u + 4.0 * v;
-    if (disc < 0.0) {
-      wr[nr] = wr[nr + 1] = 0.5 * u;
-      wi[nr] = 0.5 * std::sqrt(-disc);
-      wi[nr + 1] = -wi[nr];
-    } else {  // two real roots, computed without cancellation
-      const double t = 0.5 * (u + std::copysign(std::sqrt(disc), u));
-      wr[nr] = t;
-      wr[nr + 1] = t != 0.0 ? -v / t : 0.0;
-      wi[nr] = wi[nr + 1] = 0.0;
-    }
-    nr += 2;
-  };
+// Minimal complex arithmetic for the root finder: std::complex division and abs go through
+// NaN-safe library calls (__divdc3, hypot) that cost more than the whole Horner loop.
+struct Cplx {
+  double re, im;
+};
+inline Cplx operator+(Cplx a, Cplx b) { return {a.re + b.re, a.im + b.im}; }
+inline Cplx operator-(Cplx a, Cplx b) { return {a.re - b.re, a.im - b.im}; }
+inline Cplx operator*(Cplx a, Cplx b) { return {a.re * b.re - a.im * b.im, a.re * b.im + a.im * b.re}; }
+inline Cplx operator*(Cplx a, double s) { return {a.re * s, a.im * s}; }
+inline double norm1(Cplx a) { return std::fabs(a.re) + std::fabs(a.im); }
+inline double norm2(Cplx a) { return a.re * a.re + a.im * a.im; }
+inline Cplx inverse(Cplx a) {
+  const double n = norm2(a);
+  return {a.re / n, -a.im / n};
+}
+inline Cplx principal_sqrt(Cplx z) {
+  const double m = std::sqrt(norm2(z));
+  if (m == 0.0) return {0.0, 0.0};
+  const double t = std::sqrt(0.5 * (m + std::fabs(z.re)));
+  if (z.re >= 0.0) return {t, z.im / (2.0 * t)};
+  return {std::fabs(z.im) / (2.0 * t), std::copysign(t, z.im)};
+}
 
-  std::array<double, kP + 1> q = c, b{}, full_b{};
-  std::array<std::array<double, 2>, kP> factors{};  // (u, v), or (root, NaN) for a linear factor
-  int n = kP, nr = 0, nf = 0;
-  while (n > 0 && q[n] == 0.0) {  // exact roots at z = 0
-    wr[nr] = wi[nr] = 0.0;
-    factors[nf++] = {0.0, std::nan("")};
-    ++nr;
-    --n;
-  }
-  while (n >= 3) {
-    bool ok = false;
-    double u = 0.0, v = 0.0;
-    const double rho = std::pow(std::fabs(q[n]), 1.0 / n);
-    for (int attempt = 0; attempt < 4 && !ok; ++attempt) {
-      if (attempt == 0 && q[n - 2] != 0.0) {  // factor of the three lowest terms: small roots
-        u = -q[n - 1] / q[n - 2];
-        v = -q[n] / q[n - 2];
-      } else {  // a pair on the circle of mean root modulus
-        const double th = 0.35 + 0.8 * attempt;
-        u = 2.0 * rho * std::cos(th);
-        v = -rho * rho;
-      }
-      for (int it = 0; it < 40; ++it) {
-        const double d = step(q.data(), n, u, v, b.data());
-        if (d < 0.0 || !std::isfinite(u) || !std::isfinite(v)) break;
-        if (d <= 1e-13 * (std::fabs(u) + std::fabs(v))) {
-          ok = true;
-          break;
-        }
-      }
+// One root of the real polynomial a[0] + a[1]·x + … + a[m]·x^m by Laguerre's method from x
+// (cubic convergence, nearly global for polynomials). The stop test compares |p(x)| with a
+// running bound of its rounding error; fractional steps every 10 iterations break limit cycles.
+bool laguerre(const double* a, int m, Cplx& x) {
+  static constexpr double kFrac[9] = {0.0, 0.5, 0.25, 0.75, 0.13, 0.38, 0.62, 0.88, 1.0};
+  for (int iter = 1; iter <= 80; ++iter) {
+    Cplx b{a[m], 0.0}, d{0.0, 0.0}, f{0.0, 0.0};  // p, p′ and p″/2 by Horner
+    double err = std::fabs(a[m]);
+    const double abx = norm1(x);
+    for (int j = m - 1; j >= 0; --j) {
+      f = x * f + d;
+      d = x * d + b;
+      b = x * b;
+      b.re += a[j];
+      err = norm1(b) + abx * err;
     }
-    if (!ok) return false;
-    for (int it = 0; it < 2; ++it)  // polish on the full polynomial (limits deflation error)
-      if (step(c.data(), kP, u, v, full_b.data()) < 0.0) break;
-    step(q.data(), n, u, v, b.data());  // quotient by the polished factor (u, v are updated
-    factors[nf++] = {u, v};             // by this step too, but only by a negligible amount)
-    add_quadratic(u, v, nr);
-    for (int k = 0; k <= n - 2; ++k) q[k] = b[k];
-    n -= 2;
-  }
-  if (n == 2) {
-    factors[nf++] = {-q[1], -q[2]};
-    add_quadratic(-q[1], -q[2], nr);
-  } else if (n == 1) {
-    double z = -q[1];
-    for (int it = 0; it < 2; ++it) {  // Newton polish on the full polynomial
-      double p = c[0], dp = 0.0;
-      for (int k = 1; k <= kP; ++k) {
-        dp = dp * z + p;
-        p = p * z + c[k];
-      }
-      if (dp == 0.0) break;
-      z -= p / dp;
+    if (norm1(b) <= 1.1e-16 * err) return true;  // |p(x)| at rounding level: x is a root
+    const Cplx binv = inverse(b);
+    const Cplx g = d * binv, g2 = g * g, h = g2 - f * binv * 2.0;
+    const Cplx sq = principal_sqrt((h * static_cast<double>(m) - g2) * static_cast<double>(m - 1));
+    const Cplx gp = g + sq, gm = g - sq;
+    const double np = norm2(gp), nm = norm2(gm);
+    Cplx dx;
+    if (std::max(np, nm) > 0.0)
+      dx = inverse(np < nm ? gm : gp) * static_cast<double>(m);
+    else
+      dx = Cplx{std::cos(iter), std::sin(iter)} * (1.0 + abx);
+    const Cplx x1 = x - dx;
+    if (norm1(dx) <= 1e-15 * abx || (x1.re == x.re && x1.im == x.im)) {
+      x = x1;
+      return true;
     }
-    factors[nf++] = {z, std::nan("")};
-    wr[nr] = z;
-    wi[nr] = 0.0;
-    ++nr;
+    x = (iter % 10) ? x1 : x - dx * kFrac[std::min(iter / 10, 8)];
+  }
+  return false;
+}
+
+// Roots of the monic real polynomial c[0]·z^n + … + c[n] (c[0] = 1, n = kP): Laguerre from
+// z = 0 (smallest remaining root first, so that deflation is stable), deflating a real root or a
+// conjugate pair at a time; the upper-half-plane roots get one Newton step on the full
+// polynomial. ~3× cheaper than the QR iteration. Returns false (the caller falls back to
+// hessenberg_eigenvalues) if Laguerre does not converge or the product of the factors does not
+// reproduce c.
+bool laguerre_roots(const std::array<double, kP + 1>& c, std::array<double, kP>& wr, std::array<double, kP>& wi) {
+  std::array<double, kP + 1> a{};  // ascending order: a[j] multiplies z^j
+  for (int j = 0; j <= kP; ++j) a[j] = c[kP - j];
+  int m = kP, nr = 0;
+  while (m >= 1) {
+    if (m == 1) {
+      wr[nr] = -a[0] / a[1];
+      wi[nr++] = 0.0;
+      break;
+    }
+    if (m == 2) {  // z² − u z − v
+      const double u = -a[1] / a[2], v = -a[0] / a[2], disc = u * u + 4.0 * v;
+      if (disc < 0.0) {
+        wr[nr] = wr[nr + 1] = 0.5 * u;
+        wi[nr] = 0.5 * std::sqrt(-disc);
+        wi[nr + 1] = -wi[nr];
+      } else {  // two real roots, without cancellation
+        const double t = 0.5 * (u + std::copysign(std::sqrt(disc), u));
+        wr[nr] = t;
+        wr[nr + 1] = t != 0.0 ? -v / t : 0.0;
+        wi[nr] = wi[nr + 1] = 0.0;
+      }
+      nr += 2;
+      break;
+    }
+    Cplx x{0.0, 0.0};
+    if (!laguerre(a.data(), m, x)) return false;
+    if (std::fabs(x.im) <= 2e-12 * std::fabs(x.re) || x.im == 0.0) {  // real root r: divide by z − r
+      const double r = x.re;
+      double carry = a[m];
+      for (int j = m - 1; j >= 0; --j) {
+        const double t = a[j];
+        a[j] = carry;
+        carry = t + r * carry;
+      }
+      wr[nr] = r;
+      wi[nr++] = 0.0;
+      m -= 1;
+    } else {  // conjugate pair: divide by z² − u z − v with u = 2 Re x, v = −|x|²
+      const double u = 2.0 * x.re, v = -norm2(x);
+      std::array<double, kP + 1> q{};  // quotient, ascending, degree m − 2
+      double b2 = a[m], b1 = a[m - 1] + u * b2;
+      q[m - 2] = b2;
+      q[m - 3] = b1;
+      for (int j = m - 2; j >= 2; --j) {
+        const double b0 = a[j] + u * b1 + v * b2;
+        q[j - 2] = b0;
+        b2 = b1;
+        b1 = b0;
+      }
+      for (int j = 0; j <= m - 2; ++j) a[j] = q[j];
+      wr[nr] = wr[nr + 1] = x.re;
+      wi[nr] = std::fabs(x.im);
+      wi[nr + 1] = -std::fabs(x.im);
+      nr += 2;
+      m -= 2;
+    }
+  }
+  if (nr != kP) return false;
+
+  for (int i = 0; i < kP; ++i) {  // Newton polish on the full polynomial (removes deflation error)
+    if (wi[i] <= 0.0) continue;
+    const Cplx z{wr[i], wi[i]};
+    Cplx p{c[0], 0.0}, dp{0.0, 0.0};
+    for (int k = 1; k <= kP; ++k) {
+      dp = dp * z + p;
+      p = p * z;
+      p.re += c[k];
+    }
+    if (norm2(dp) == 0.0) continue;
+    const Cplx zn = z - p * inverse(dp);
+    wr[i] = zn.re;
+    wi[i] = zn.im;
   }
 
-  // Safety net: the product of the factors must reproduce the polynomial.
+  // Safety net: the product of the factors must reproduce the polynomial (backward error).
   std::array<double, kP + 1> prod{};
   prod[0] = 1.0;
   int deg = 0;
-  for (int f = 0; f < nf; ++f) {
-    if (std::isnan(factors[f][1])) {  // z − root
-      const double z = factors[f][0];
+  for (int i = 0; i < kP; ++i) {
+    if (wi[i] < 0.0) continue;  // the conjugate enters with its partner
+    if (wi[i] == 0.0) {         // z − r
       prod[deg + 1] = 0.0;
-      for (int k = deg + 1; k >= 1; --k) prod[k] -= z * prod[k - 1];
+      for (int k = deg + 1; k >= 1; --k) prod[k] -= wr[i] * prod[k - 1];
       deg += 1;
-    } else {  // z² − u z − v
-      const double u = factors[f][0], v = factors[f][1];
+    } else {  // z² − 2 Re z·z + |z|²
+      const double u = 2.0 * wr[i], v = -(wr[i] * wr[i] + wi[i] * wi[i]);
       prod[deg + 1] = prod[deg + 2] = 0.0;
-      for (int k = deg + 2; k >= 1; --k) {
-        prod[k] -= u * prod[k - 1];
-        if (k >= 2) prod[k] -= v * prod[k - 2];
-      }
+      for (int k = deg + 2; k >= 2; --k) prod[k] += -u * prod[k - 1] - v * prod[k - 2];
+      prod[1] -= u * prod[0];
       deg += 2;
     }
   }
+  if (deg != kP) return false;
   double scale = 0.0, diff = 0.0;
   for (int k = 0; k <= kP; ++k) {
     scale = std::max(scale, std::fabs(c[k]));
     diff = std::max(diff, std::fabs(prod[k] - c[k]));
   }
-  return deg == kP && nr == kP && diff <= 1e-9 * scale;
+  return diff <= 1e-9 * scale;
 }
 
 }  // namespace
@@ -463,7 +500,7 @@ float FormantF3::operator()(const std::complex<float>* X) {
   // Blocked over i so that 20 accumulators stay in registers (5 vectors of 4) while k runs;
   // each y_i still sums its terms in ascending k, exactly as the scalar formula. The tables
   // are laid out [block][k][lane].
-  alignas(16) float acc[N];
+  alignas(16) float ysum[N];
   const float x0 = X[0].real();
   for (int b = 0; b < N / kBlock; ++b) {
     V4 a0 = {x0, x0, x0, x0}, a1 = a0, a2 = a0, a3 = a0, a4 = a0;
@@ -478,24 +515,34 @@ float FormantF3::operator()(const std::complex<float>* X) {
       a3 += vr * load4(c + 12) - vi * load4(s + 12);
       a4 += vr * load4(c + 16) - vi * load4(s + 16);
     }
-    float* o = acc + b * kBlock;
+    float* o = ysum + b * kBlock;
     std::memcpy(o, &a0, sizeof(V4));
     std::memcpy(o + 4, &a1, sizeof(V4));
     std::memcpy(o + 8, &a2, sizeof(V4));
     std::memcpy(o + 12, &a3, sizeof(V4));
     std::memcpy(o + 16, &a4, sizeof(V4));
   }
-  float* y = y_.data();
-  for (int i = 0; i < N; ++i) y[i] = acc[i] * (1.0f / 256.0f);
+  // y is stored time-reversed and followed by zeros (y_rev_[219 − i] = y_i, y_rev_[220…] = 0),
+  // so that the lags m…m+3 of sample i are contiguous: y_{i−m} = y_rev_[219 − i + m].
+  float* yr = y_rev_.data();
+  for (int i = 0; i < N; ++i) yr[N - 1 - i] = ysum[i] * (1.0f / 256.0f);
 
   // §4.5 step 2: autocorrelation (no window) and Levinson–Durbin, both in float32.
-  // r_m = Σ_{i=m…219} y_i·y_{i−m}, each sum in ascending i; the 12 lags run interleaved so that
-  // their dependency chains overlap.
+  // r_m = Σ_{i=m…219} y_i·y_{i−m}: each lag is one vector lane summed in ascending i, so the
+  // result is that of the scalar loop; the padded zeros (i < m) add exact +0 terms.
+  V4 r0 = {0.0f, 0.0f, 0.0f, 0.0f}, r1 = r0, r2 = r0;
+  for (int i = 0; i < N; ++i) {
+    const float yi = yr[N - 1 - i];
+    const V4 vy = {yi, yi, yi, yi};
+    const float* w = yr + (N - 1 - i);
+    r0 += vy * load4(w);
+    r1 += vy * load4(w + 4);
+    r2 += vy * load4(w + 8);
+  }
   std::array<float, P + 1> r{};
-  for (int i = 0; i < P; ++i)
-    for (int m = 0; m <= i; ++m) r[m] += y[i] * y[i - m];
-  for (int i = P; i < N; ++i)
-    for (int m = 0; m <= P; ++m) r[m] += y[i] * y[i - m];
+  std::memcpy(r.data(), &r0, sizeof(V4));
+  std::memcpy(r.data() + 4, &r1, sizeof(V4));
+  std::memcpy(r.data() + 8, &r2, sizeof(V4));
   if (!(r[0] > 0.0f) || !std::isfinite(r[0])) return 0.0f;  // silence: no formants
 
   std::array<float, P + 1> a{}, tmp{};  // A(z) = 1 + Σ a_k z^−k; a[0] unused
@@ -522,7 +569,7 @@ float FormantF3::operator()(const std::complex<float>* X) {
     if (!std::isfinite(poly[k])) return 0.0f;
   }
   std::array<double, P> zr{}, zi{};
-  if (!bairstow_roots(poly, zr, zi)) {
+  if (!laguerre_roots(poly, zr, zi)) {
     // Fallback: eigenvalues of the balanced companion matrix (first row −poly[1…11] = a_k,
     // ones on the subdiagonal).
     Hess C{};
@@ -532,8 +579,9 @@ float FormantF3::operator()(const std::complex<float>* X) {
     if (!hessenberg_eigenvalues(C, zr, zi)) return 0.0f;  // no convergence (not seen in practice)
   }
 
-  // Reflection of |z| > 1 to 1/z̄ keeps arg z, so it only matters for the bandwidth, which is
-  // not needed here. Keep Im z ≥ 0, f = |arg z|·11000/(2π) in [50, 5450] Hz, sorted ascending.
+  // §4.5 step 3: roots with |z| > 1 are reflected to 1/z̄, which keeps arg z and so only changes
+  // the bandwidth (not needed here). Keep Im z ≥ 0, f = |arg z|·11000/(2π) in [50, 5450] Hz,
+  // sorted ascending; F3 is the third. Real roots give 0 or 5500 Hz and never pass the filter.
   std::array<double, P> f{};
   int nf = 0;
   for (int k = 0; k < P; ++k) {

@@ -25,11 +25,11 @@ class MelFeatures {
   void compute(const float* mag, float& loudness, std::array<float, 4>& mfcc) const;
 
  private:
-  // Band b owns the weights w_[off_[b] … off_[b+1]) for bins k0_[b], k0_[b]+1, ….
   void band_energies(const float* mag, std::array<float, kBands>& B) const;
   float loudness_from_bands(const std::array<float, kBands>& B) const;
   std::array<float, 4> mfcc_from_bands(const std::array<float, kBands>& B) const;
 
+  // Band b owns the weights w_[off_[b] … off_[b+1]) for bins k0_[b], k0_[b]+1, ….
   std::array<int, kBands> k0_{};
   std::array<int, kBands + 1> off_{};
   std::vector<float> w_;                           // triangle weights, all bands back to back
@@ -37,7 +37,9 @@ class MelFeatures {
   std::array<std::array<float, kBands>, 4> dct_{}; // lifter·√(2/26)·cos(πi(b+½)/26)
 };
 
-// F3 of one 20 ms frame: band-limited resynthesis at 11 kHz, LPC order 11, polynomial roots.
+// F3 of one 20 ms frame: band-limited resynthesis at 11 kHz, LPC order 11 (float32), roots of
+// openSMILE's sign-flipped LPC polynomial (double), third formant in [50, 5450] Hz (§4.5).
+// F3 only enters H1-A3, which is 0 on unvoiced rows, so a caller may skip unvoiced frames.
 class FormantF3 {
  public:
   static constexpr int kOrder = 11;
@@ -45,14 +47,16 @@ class FormantF3 {
   static constexpr int kResynthBins = 110; // bins 0…109 (≤ 3.4 kHz)
 
   FormantF3();
-  // X: the complex 512-point spectrum (bins 0…256) of the windowed, symmetrically padded
-  // 20 ms frame. Returns F3 in Hz, or 0 if fewer than 3 formants lie in [50, 5450] Hz.
+  // X: the complex 512-point spectrum of the windowed, symmetrically padded 20 ms frame; only
+  // bins 0…kResynthBins−1 are read. Returns F3 in Hz, or 0 if fewer than 3 formants lie in [50, 5450] Hz.
   float operator()(const std::complex<float>* X);
 
  private:
-  // cos/sin(2πki/352) for k = 1…109 (row k−1), i = 0…219.
+  // cos/sin(2πki/352) for k = 1…109, i = 0…219, laid out [i / 20][k − 1][i % 20] so that the
+  // resynthesis streams through them in order.
   std::vector<float> cos_, sin_;
-  std::array<float, kResynthLen> y_{};  // resynthesised samples
+  // Resynthesised samples, time-reversed, then kOrder + 1 zeros (lag padding).
+  std::array<float, kResynthLen + kOrder + 1> y_rev_{};
 };
 
 }  // namespace behave::features::detail

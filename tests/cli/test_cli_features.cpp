@@ -212,6 +212,8 @@ TEST_F(Cli, RandomBytesNeverCrash) {
     EXPECT_FALSE(r.timed_out) << p;
     EXPECT_EQ(r.signal, 0) << p << ": " << r.err;
     EXPECT_TRUE(r.exit_code == 0 || r.exit_code == 1) << p << ": " << r.err;
-    if (r.exit_code == 1) EXPECT_NE(r.err.find(p), std::string::npos) << r.err;
+    if (r.exit_code == 1) {
+      EXPECT_NE(r.err.find(p), std::string::npos) << r.err;
+    }
   }
 }

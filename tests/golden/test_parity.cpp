@@ -32,9 +32,10 @@ void check(const std::vector<std::string>& names, bool lld) {
   for (const auto& r : c.criteria) EXPECT_TRUE(r.pass) << r.key << " = " << r.value << ", needs " << r.op << " " << r.threshold;
 }
 
-// Floors of the bit-faithful tier: the measured values (issue note), rounded down.
+// Floors of the bit-faithful tier (§8.2): the spec's values; H1-A3 raised to 98.5 %, just under
+// the 99.07 % measured (every row but the F3-sensitive ones of §4.5 is within 0.01 dB).
 constexpr double kTierVoicing = 99.9, kTierF0 = 99.9, kTierLoudness = 100.0, kTierMfcc = 99.9, kTierShimmer = 99.5,
-                 kTierH1H2 = 99.5, kTierH1A3 = 90.0;
+                 kTierH1H2 = 99.5, kTierH1A3 = 98.5;
 
 const std::vector<std::string> kShortLibri = {"libri_0870", "libri_0880", "libri_0890", "libri_0920", "libri_0930"};
 

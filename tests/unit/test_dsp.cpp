@@ -56,11 +56,15 @@ TEST(Dsp, SymmetricPaddingChangesPhaseNotMagnitude) {
   EXPECT_GT(phase_diff, 1.0);
 }
 
-TEST(Dsp, EnergyOfTheGaussianWindowedFrame) {
-  std::vector<float> x(960, 0.5f);
+TEST(Dsp, EnergyGateValueIsTheRmsOfTheGaussianWindowedFrame) {
+  std::vector<float> x(960);
+  for (int i = 0; i < 960; ++i) x[i] = 0.5f * std::sin(0.05f * i);
   double s = 0;
-  for (float w : dsp::gauss960()) s += (0.5 * w) * (0.5 * w);
-  EXPECT_NEAR(dsp::energy60(x.data()), std::sqrt(s / 960), 1e-6);
+  for (int i = 0; i < 960; ++i) s += std::pow(double(x[i]) * dsp::gauss960()[i], 2);
+  auto a = dsp::make_analyser60();
+  dsp::Spectrum spec;
+  a.analyse(x.data(), spec);
+  EXPECT_NEAR(a.windowed_rms(), std::sqrt(s / 960), 1e-6);
 }
 
 namespace {
@@ -164,8 +168,12 @@ TEST(CausalDelta, RampGivesItsSlopeAndZeroCurvature) {
   for (int t = 0; t < 40; ++t) {
     const auto d = d1.push({a + slope * t});
     const auto dd = d2.push(d);
-    if (t >= 4) EXPECT_NEAR(d[0], slope, 1e-12) << t;
-    if (t >= 8) EXPECT_NEAR(dd[0], 0.0, 1e-12) << t;
+    if (t >= 4) {
+      EXPECT_NEAR(d[0], slope, 1e-12) << t;
+    }
+    if (t >= 8) {
+      EXPECT_NEAR(dd[0], 0.0, 1e-12) << t;
+    }
   }
 }
 
@@ -175,8 +183,12 @@ TEST(CausalDelta, QuadraticGivesTheDelayedDerivativeAndConstantCurvature) {
   for (int t = 0; t < 40; ++t) {
     const auto d = d1.push({double(t) * t});
     const auto dd = d2.push(d);
-    if (t >= 4) EXPECT_NEAR(d[0], 2.0 * (t - 2), 1e-9) << t;
-    if (t >= 8) EXPECT_NEAR(dd[0], 2.0, 1e-9) << t;
+    if (t >= 4) {
+      EXPECT_NEAR(d[0], 2.0 * (t - 2), 1e-9) << t;
+    }
+    if (t >= 8) {
+      EXPECT_NEAR(dd[0], 2.0, 1e-9) << t;
+    }
   }
 }
 

@@ -63,7 +63,9 @@ TEST(Synthetic, LoudnessRisesWithAmplitudeAsGainTo066) {
     for (std::size_t i = 10; i + 10 < f.lld.size(); ++i, ++n) mean += f.lld[i].v[kLoud];
     mean /= n;
     EXPECT_GT(mean, prev) << "peak " << peak;
-    if (prev > 0 && peak >= 0.1) EXPECT_NEAR(mean / prev, std::pow(2.0, 0.66), 0.06) << "peak " << peak;
+    if (prev > 0 && peak >= 0.1) {
+      EXPECT_NEAR(mean / prev, std::pow(2.0, 0.66), 0.06) << "peak " << peak;
+    }
     prev = mean;
   }
 }

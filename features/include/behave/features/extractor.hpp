@@ -24,6 +24,9 @@ inline constexpr std::string_view kExtractorName = "behave-egemaps-v02-lld";
 // Bumped whenever any output value can change; recorded in model bundles.
 inline constexpr std::string_view kExtractorVersion = "1.0";
 
+// The FFT library of this build: "FFTW3" or "KissFFT" (CMake option BEHAVE_FFT).
+const char* fft_library();
+
 // openSMILE's column names of the 9 descriptors, in the vector's base order (features.md §6).
 const std::array<std::string, kNumLld>& lld_names();
 // The 27 names: the 9 base names, then `<name>_de`, then `<name>_de_de`.
