@@ -37,6 +37,16 @@ if(NOT Boost_FOUND)
   message(FATAL_ERROR "Boost not found: install the Debian package 'libboost-dev'")
 endif()
 find_package(Threads REQUIRED)
+find_package(OpenSSL QUIET COMPONENTS Crypto)
+if(NOT OpenSSL_FOUND)
+  message(FATAL_ERROR "OpenSSL (libcrypto, for SHA-256) not found: install the Debian package 'libssl-dev'")
+endif()
+
+# LibTorch (CPU). Its CMake config adds its own flags; we keep them on the targets that use it.
+find_package(Torch QUIET)
+if(NOT Torch_FOUND)
+  message(FATAL_ERROR "LibTorch not found: install the Debian package 'libtorch-dev'")
+endif()
 
 if(BEHAVE_BUILD_TESTS)
   find_package(GTest QUIET)

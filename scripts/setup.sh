@@ -11,6 +11,8 @@ PACKAGES=(
   libtorch-dev libopenblas0-pthread
   # audio: microphone, files, resampling, FFT
   portaudio19-dev libsndfile1-dev libsoxr-dev libfftw3-dev libkissfft-dev
+  # hashing (bundle checksums)
+  libssl-dev
   # networking
   libboost-dev libzmq3-dev cppzmq-dev
   # configuration, logging, command line, service

@@ -3,11 +3,12 @@
 # and again in the ASan/UBSan build (preset asan).
 include(GoogleTest)
 
-add_library(behave_test_support STATIC support/wav.cpp support/lld_compare.cpp support/process.cpp)
+add_library(behave_test_support STATIC support/wav.cpp support/lld_compare.cpp support/process.cpp
+                                       support/synth_corpus.cpp)
 target_include_directories(behave_test_support PUBLIC support)
 target_compile_definitions(behave_test_support PUBLIC BEHAVE_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
                                                       BEHAVE_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
-target_link_libraries(behave_test_support PUBLIC behave_defaults PkgConfig::SNDFILE GTest::gtest)
+target_link_libraries(behave_test_support PUBLIC behave_defaults behave::features PkgConfig::SNDFILE GTest::gtest)
 
 function(behave_test name)
   cmake_parse_arguments(T "" "" "SOURCES;LIBS;LABELS" ${ARGN})
@@ -31,6 +32,26 @@ behave_test(test_modules_unit
   SOURCES unit/test_core_channels.cpp unit/test_config_reader.cpp unit/test_net_udp_audio.cpp
   LIBS behave::core behave::config behave::net
   LABELS "unit")
+
+behave_test(test_core_corpus
+  SOURCES unit/test_corpus.cpp
+  LIBS behave::core
+  LABELS "unit")
+
+# Networks, bundles and training: the translation units that include LibTorch.
+behave_test(test_core_nn
+  SOURCES unit/test_bundle.cpp
+  LIBS behave::core_nn ${TORCH_LIBRARIES}
+  LABELS "unit")
+target_include_directories(test_core_nn PRIVATE ${CMAKE_SOURCE_DIR}/core/src)
+target_include_directories(test_core_nn SYSTEM PRIVATE ${TORCH_INCLUDE_DIRS})
+
+behave_test(test_training
+  SOURCES unit/test_training.cpp
+  LIBS behave::core_nn ${TORCH_LIBRARIES}
+  LABELS "train")
+target_include_directories(test_training PRIVATE ${CMAKE_SOURCE_DIR}/core/src)
+target_include_directories(test_training SYSTEM PRIVATE ${TORCH_INCLUDE_DIRS})
 
 behave_test(test_cli
   SOURCES cli/test_cli_features.cpp

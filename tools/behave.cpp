@@ -1,4 +1,4 @@
-// behave: the command-line tool (features now; generate, train, evaluate, rules later).
+// behave: the command-line tool.
 #include <CLI/CLI.hpp>
 
 #include <cstdio>
@@ -7,6 +7,7 @@
 #include "behave/features/extractor.hpp"
 #include "behave/version.hpp"
 #include "features_cmd.hpp"
+#include "train_cmd.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app{"behave: speech-driven facial behaviour (AUs, head rotation, gaze) for virtual agents"};
@@ -19,6 +20,8 @@ int main(int argc, char** argv) {
   app.footer("Run `behave COMMAND --help` for the options of a command.");
   int exit_code = 0;
   behave::tools::add_features_command(app, exit_code);
+  behave::tools::add_train_command(app, exit_code);
+  behave::tools::add_model_command(app, exit_code);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

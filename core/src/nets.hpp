@@ -1,0 +1,44 @@
+// The paper's networks in LibTorch (model.md §2–§5). Internal to core/: include only where
+// networks are built or run (LibTorch headers are slow to compile).
+// Layout (batch, channels, time) throughout. Parameter and buffer names follow model.md's
+// layer tables: inc.c1.weight, inc.bn1.running_mean, down1.c1.weight, dec_gaze.up1.c2.weight,
+// dec_gaze.out.weight, … (CGAN: fc_in, layer1, layer2, fc_out).
+// Thread safety: a module is used by one thread at a time (forward mutates nothing in eval
+// mode, but LibTorch does not promise it).
+#pragma once
+
+#include <torch/torch.h>
+
+#include <memory>
+
+#include "behave/core/architecture.hpp"
+
+namespace behave::core::nets {
+
+class Generator : public torch::nn::Module {
+ public:
+  // speech: (B, 27, T) normalised features. noise: (B, noise_size) for the CGAN (one z per
+  // window, repeated over T), undefined for AED/ED. Returns (B, 28, T) in (0, 1), channels
+  // in the order gaze (8), head (3), AU (17).
+  virtual torch::Tensor forward(const torch::Tensor& speech, const torch::Tensor& noise) = 0;
+  virtual int noise_size() const { return 0; }
+};
+
+class Discriminator : public torch::nn::Module {
+ public:
+  // behaviour: (B, 28, T) in the §1 layout; speech: (B, 27, T). Returns logits (B, 1, P):
+  // P = ⌊T/8⌋ positions (AED patch head), 1 (time_linear, pool), or T (CGAN, per frame).
+  virtual torch::Tensor forward(const torch::Tensor& behaviour, const torch::Tensor& speech) = 0;
+};
+
+std::shared_ptr<Generator> make_generator(const Architecture& a);
+// AED and CGAN only (ED has no discriminator).
+std::shared_ptr<Discriminator> make_discriminator(const Architecture& a);
+
+std::int64_t parameter_count(const torch::nn::Module& m);
+
+// Re-enables only the Dropout layers of a module in eval mode (inference.stochastic =
+// "dropout", model.md §7 item 4); set_dropout(m, false) turns them off again.
+void set_dropout(torch::nn::Module& m, bool active);
+
+}  // namespace behave::core::nets

@@ -1,0 +1,414 @@
+// The epoch loop: batches of windows, validation, checkpoints, resume, the bundle (model.md §6).
+#include <torch/torch.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <numeric>
+#include <random>
+#include <set>
+
+#include "behave/core/manifest.hpp"
+#include "behave/core/train.hpp"
+#include "behave/version.hpp"
+#include "bundle_io.hpp"
+#include "gan_step.hpp"
+#include "nets.hpp"
+
+namespace behave::core {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr std::int64_t kDefaultMaxSteps = 1000 * ((2437 + 31) / 32);  // model.md §6.2
+
+std::uint64_t mix(std::uint64_t a, std::uint64_t b) {
+  std::uint64_t z = a * 0x9E3779B97F4A7C15ull + b + 0x2545F4914F6CDD1Dull;
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+
+// Each file's normalised features and targets, channel-major (C × frames).
+struct FileData {
+  std::vector<float> x, y;
+  int frames = 0;
+};
+
+std::vector<FileData> normalise_corpus(const Corpus& c) {
+  std::vector<FileData> out(c.files.size());
+  std::array<float, kNumInputs> imin{}, iscale{};
+  std::array<float, kNumOutputsC> omin{}, oscale{};
+  for (int k = 0; k < kNumInputs; ++k) {
+    imin[k] = static_cast<float>(c.input_range[k].min);
+    const double r = c.input_range[k].max - c.input_range[k].min;
+    iscale[k] = static_cast<float>(r > 0 ? 1.0 / r : 1.0);
+  }
+  for (int k = 0; k < kNumOutputsC; ++k) {
+    omin[k] = static_cast<float>(c.output_range[k].min);
+    const double r = c.output_range[k].max - c.output_range[k].min;
+    oscale[k] = static_cast<float>(r > 0 ? 1.0 / r : 1.0);
+  }
+  for (std::size_t f = 0; f < c.files.size(); ++f) {
+    const auto& cf = c.files[f];
+    FileData& d = out[f];
+    d.frames = static_cast<int>(cf.x.size());
+    d.x.resize(std::size_t(kNumInputs) * d.frames);
+    d.y.resize(std::size_t(kNumOutputsC) * d.frames);
+    for (int t = 0; t < d.frames; ++t) {
+      for (int k = 0; k < kNumInputs; ++k) d.x[std::size_t(k) * d.frames + t] = (cf.x[t][k] - imin[k]) * iscale[k];
+      for (int k = 0; k < kNumOutputsC; ++k) d.y[std::size_t(k) * d.frames + t] = (cf.y[t][k] - omin[k]) * oscale[k];
+    }
+  }
+  return out;
+}
+
+void gather(const std::vector<FileData>& data, const std::vector<Window>& windows, const std::size_t* idx, int n, int T,
+            torch::Tensor& x, torch::Tensor& y) {
+  x = torch::empty({n, kNumInputs, T});
+  y = torch::empty({n, kNumOutputsC, T});
+  float* px = x.data_ptr<float>();
+  float* py = y.data_ptr<float>();
+  for (int b = 0; b < n; ++b) {
+    const Window& w = windows[idx[b]];
+    const FileData& d = data[static_cast<std::size_t>(w.file)];
+    for (int k = 0; k < kNumInputs; ++k)
+      std::copy_n(d.x.data() + std::size_t(k) * d.frames + w.start, T, px + (std::size_t(b) * kNumInputs + k) * T);
+    for (int k = 0; k < kNumOutputsC; ++k)
+      std::copy_n(d.y.data() + std::size_t(k) * d.frames + w.start, T, py + (std::size_t(b) * kNumOutputsC + k) * T);
+  }
+}
+
+struct Checkpoint {
+  fs::path dir;
+  fs::path state() const { return dir / "state.json"; }
+};
+
+nlohmann::json stats_json(const EpochStats& e) {
+  return {{"epoch", e.epoch},       {"step", e.step},         {"loss_g", e.loss_g},   {"loss_d", e.loss_d},
+          {"mse_gaze", e.mse_gaze}, {"mse_head", e.mse_head}, {"mse_au", e.mse_au},   {"val_gaze", e.val_gaze},
+          {"val_head", e.val_head}, {"val_au", e.val_au},     {"val_mse", e.val_mse}, {"seconds", e.seconds}};
+}
+
+EpochStats stats_from_json(const nlohmann::json& j) {
+  EpochStats e;
+  e.epoch = j.at("epoch");
+  e.step = j.at("step");
+  e.loss_g = j.at("loss_g");
+  e.loss_d = j.at("loss_d");
+  e.mse_gaze = j.at("mse_gaze");
+  e.mse_head = j.at("mse_head");
+  e.mse_au = j.at("mse_au");
+  e.val_gaze = j.at("val_gaze");
+  e.val_head = j.at("val_head");
+  e.val_au = j.at("val_au");
+  e.val_mse = j.at("val_mse");
+  e.seconds = j.at("seconds");
+  return e;
+}
+
+nlohmann::json options_fingerprint(const TrainOptions& o, const Corpus& c) {
+  return {{"model", model_kind_name(o.kind)}, {"batch", o.batch},         {"lr_g", o.lr_g},
+          {"lr_d", o.lr_d},                   {"unroll", o.unroll},       {"width", o.width},
+          {"adv_weight", o.adv_weight},       {"cgan_l2_weight", o.cgan_l2_weight},
+          {"disc_head", o.disc_head},         {"seed", o.seed},           {"split_hash", c.split_hash}};
+}
+
+std::string iso_now() {
+  const auto t = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char b[32];
+  std::strftime(b, sizeof b, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return b;
+}
+
+}  // namespace
+
+TrainOptions resolve_train_options(TrainOptions o, std::int64_t train_windows) {
+  if (o.lr_g <= 0) o.lr_g = o.kind == ModelKind::cgan ? 1e-5 : 1e-3;
+  if (o.lr_d <= 0) o.lr_d = 1e-5;
+  if (o.unroll < 0) o.unroll = o.kind == ModelKind::cgan ? 10 : 0;
+  if (o.kind == ModelKind::ed) o.unroll = 0;
+  const std::int64_t per_epoch = std::max<std::int64_t>(1, (train_windows + o.batch - 1) / o.batch);
+  if (o.epochs <= 0) {
+    const std::int64_t steps = o.max_steps > 0 ? o.max_steps : kDefaultMaxSteps;
+    o.epochs = static_cast<int>(std::max<std::int64_t>(1, (steps + per_epoch - 1) / per_epoch));
+  }
+  return o;
+}
+
+TrainResult train(const Corpus& corpus, const TrainOptions& options, const TrainCallbacks& cb) {
+  if (corpus.train.empty()) throw CorpusError("the corpus has no training window");
+  if (options.batch < 1) throw std::invalid_argument("batch must be >= 1");
+  if (options.out_dir.empty()) throw std::invalid_argument("no output directory");
+  const TrainOptions o = resolve_train_options(options, static_cast<std::int64_t>(corpus.train.size()));
+  const int T = 120;
+
+  torch::set_num_threads(std::max(1, o.threads));
+  torch::manual_seed(o.seed);
+
+  Architecture arch;
+  arch.kind = o.kind;
+  if (o.kind == ModelKind::cgan) arch.hidden_size = o.width;
+  else arch.base_width = o.width;
+  arch.disc_head = o.disc_head;
+  arch.window_frames = T;
+  auto g = nets::make_generator(arch);
+  std::shared_ptr<nets::Discriminator> d;
+  if (o.kind != ModelKind::ed) d = nets::make_discriminator(arch);
+  torch::optim::Adam opt_g(g->parameters(), torch::optim::AdamOptions(o.lr_g).betas({0.9, 0.999}));
+  std::unique_ptr<torch::optim::Adam> opt_d;
+  if (d) opt_d = std::make_unique<torch::optim::Adam>(d->parameters(), torch::optim::AdamOptions(o.lr_d).betas({0.9, 0.999}));
+
+  const auto data = normalise_corpus(corpus);
+  TrainResult result;
+  result.bundle_dir = o.out_dir;
+
+  // Baseline: the per-channel mean of the training targets (normalised), scored on validation.
+  std::array<double, kNumOutputsC> mean{};
+  {
+    std::array<double, kNumOutputsC> sum{};
+    double n = 0;
+    for (const Window& w : corpus.train) {
+      const FileData& fd = data[std::size_t(w.file)];
+      for (int k = 0; k < kNumOutputsC; ++k)
+        for (int t = 0; t < T; ++t) sum[k] += fd.y[std::size_t(k) * fd.frames + w.start + t];
+      n += T;
+    }
+    for (int k = 0; k < kNumOutputsC; ++k) mean[k] = sum[k] / n;
+    std::array<double, 3> se{};
+    std::array<double, 3> cnt{};
+    for (const Window& w : corpus.val) {
+      const FileData& fd = data[std::size_t(w.file)];
+      for (int k = 0; k < kNumOutputsC; ++k) {
+        const int grp = k < 8 ? 0 : k < 11 ? 1 : 2;
+        for (int t = 0; t < T; ++t) {
+          const double e = fd.y[std::size_t(k) * fd.frames + w.start + t] - mean[k];
+          se[grp] += e * e;
+          cnt[grp] += 1;
+        }
+      }
+    }
+    if (!corpus.val.empty()) {
+      result.baseline_gaze = se[0] / cnt[0];
+      result.baseline_head = se[1] / cnt[1];
+      result.baseline_au = se[2] / cnt[2];
+      result.baseline_mse = (result.baseline_gaze + result.baseline_head + result.baseline_au) / 3.0;
+    }
+  }
+
+  StepConfig sc;
+  sc.kind = o.kind;
+  sc.adv_weight = o.adv_weight;
+  sc.cgan_l2_weight = o.cgan_l2_weight;
+  sc.unroll = o.unroll;
+  StepRunner runner(sc, g, d, &opt_g, opt_d.get());
+
+  Checkpoint ck{fs::path(o.out_dir) / "checkpoint"};
+  int start_epoch = 1;
+  std::int64_t step = 0;
+  const auto fingerprint = options_fingerprint(o, corpus);
+  if (o.resume) {
+    if (!fs::exists(ck.state()))
+      throw std::runtime_error(ck.state().string() + ": no checkpoint to resume from");
+    nlohmann::json st;
+    try {
+      std::ifstream f(ck.state());
+      st = nlohmann::json::parse(f);
+    } catch (const nlohmann::json::exception& e) {
+      throw std::runtime_error(ck.state().string() + ": damaged checkpoint: " + e.what());
+    }
+    if (st.value("options", nlohmann::json()) != fingerprint)
+      throw std::runtime_error(ck.state().string() + ": the checkpoint was made with other options or another corpus split: " +
+                               st.value("options", nlohmann::json()).dump() + " vs " + fingerprint.dump());
+    load_module_weights(*g, (ck.dir / "generator.pt").string());
+    if (d) load_module_weights(*d, (ck.dir / "discriminator.pt").string());
+    {
+      std::ifstream f(ck.dir / "opt_g.bin", std::ios::binary);
+      load_optimizer(opt_g, std::string(std::istreambuf_iterator<char>(f), {}));
+    }
+    if (opt_d) {
+      std::ifstream f(ck.dir / "opt_d.bin", std::ios::binary);
+      load_optimizer(*opt_d, std::string(std::istreambuf_iterator<char>(f), {}));
+    }
+    {
+      torch::Tensor rng_state;
+      torch::load(rng_state, (ck.dir / "rng.pt").string());
+      // The default generator is handed out const; its state is still the process's to set.
+      auto gen = at::detail::getDefaultCPUGenerator();
+      gen.set_state(rng_state);
+    }
+    for (const auto& e : st.at("history")) result.history.push_back(stats_from_json(e));
+    start_epoch = st.at("epoch").get<int>() + 1;
+    step = st.at("step").get<std::int64_t>();
+    if (cb.on_message)
+      cb.on_message("resuming after epoch " + std::to_string(start_epoch - 1) + " (step " + std::to_string(step) + ")");
+  }
+
+  std::vector<std::size_t> order(corpus.train.size());
+  const std::int64_t per_epoch = (static_cast<std::int64_t>(order.size()) + o.batch - 1) / o.batch;
+  const auto t_start = std::chrono::steady_clock::now();
+  std::int64_t batches_done_here = 0;
+  const std::int64_t batches_total_here = per_epoch * std::max(0, o.epochs - start_epoch + 1);
+
+  for (int epoch = start_epoch; epoch <= o.epochs; ++epoch) {
+    const auto t_epoch = std::chrono::steady_clock::now();
+    std::iota(order.begin(), order.end(), std::size_t(0));
+    std::mt19937_64 shuffle_rng(mix(o.seed, std::uint64_t(epoch)));
+    std::shuffle(order.begin(), order.end(), shuffle_rng);
+    std::mt19937_64 noise_rng(mix(o.seed ^ 0x5eedULL, std::uint64_t(epoch)));
+    g->train();
+    if (d) d->train();
+    EpochStats es;
+    es.epoch = epoch;
+    double n_batches = 0;
+    for (std::int64_t b = 0; b < per_epoch; ++b) {
+      const std::size_t first = std::size_t(b) * std::size_t(o.batch);
+      const int n = static_cast<int>(std::min<std::size_t>(std::size_t(o.batch), order.size() - first));
+      if (n < 2 && per_epoch > 1) continue;  // BatchNorm needs two windows; a lone last one is skipped
+      torch::Tensor x, y;
+      gather(data, corpus.train, order.data() + first, n, T, x, y);
+      const StepLosses l = runner.step(x, y, noise_rng);
+      ++step;
+      ++n_batches;
+      es.loss_g += l.g;
+      es.loss_d += l.d;
+      es.mse_gaze += l.mse_gaze;
+      es.mse_head += l.mse_head;
+      es.mse_au += l.mse_au;
+      ++batches_done_here;
+      if (cb.on_batch) {
+        TrainProgress p;
+        p.epoch = epoch;
+        p.epochs = o.epochs;
+        p.batch_in_epoch = b + 1;
+        p.batches_per_epoch = per_epoch;
+        p.loss_g = es.loss_g / n_batches;
+        p.loss_d = es.loss_d / n_batches;
+        p.elapsed_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+        p.eta_s = p.elapsed_s / double(batches_done_here) * double(batches_total_here - batches_done_here);
+        cb.on_batch(p);
+      }
+    }
+    if (n_batches > 0) {
+      es.loss_g /= n_batches;
+      es.loss_d /= n_batches;
+      es.mse_gaze /= n_batches;
+      es.mse_head /= n_batches;
+      es.mse_au /= n_batches;
+    }
+    es.step = step;
+
+    // Validation in eval mode, without gradients (model.md §6.2).
+    if (!corpus.val.empty()) {
+      g->eval();
+      torch::InferenceMode guard;
+      std::array<double, 3> sum{};
+      double count = 0;
+      std::vector<std::size_t> vidx(corpus.val.size());
+      std::iota(vidx.begin(), vidx.end(), std::size_t(0));
+      for (std::size_t first = 0; first < vidx.size(); first += 64) {
+        const int n = static_cast<int>(std::min<std::size_t>(64, vidx.size() - first));
+        torch::Tensor x, y;
+        gather(data, corpus.val, vidx.data() + first, n, T, x, y);
+        torch::Tensor z;
+        if (g->noise_size() > 0) z = torch::zeros({n, g->noise_size()});
+        const auto m = group_mse(g->forward(x, z), y);
+        for (int k = 0; k < 3; ++k) sum[k] += m[k].item<double>() * n;
+        count += n;
+      }
+      es.val_gaze = sum[0] / count;
+      es.val_head = sum[1] / count;
+      es.val_au = sum[2] / count;
+      es.val_mse = (es.val_gaze + es.val_head + es.val_au) / 3.0;
+    }
+    es.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_epoch).count();
+    result.history.push_back(es);
+
+    // Checkpoint: G, D, both optimisers, RNG, step, history (kept apart from the bundle).
+    fs::create_directories(ck.dir);
+    save_module_weights(*g, (ck.dir / "generator.pt").string());
+    if (d) save_module_weights(*d, (ck.dir / "discriminator.pt").string());
+    {
+      std::ofstream f(ck.dir / "opt_g.bin", std::ios::binary);
+      f << save_optimizer(opt_g);
+    }
+    if (opt_d) {
+      std::ofstream f(ck.dir / "opt_d.bin", std::ios::binary);
+      f << save_optimizer(*opt_d);
+    }
+    torch::save(at::detail::getDefaultCPUGenerator().get_state(), (ck.dir / "rng.pt").string());
+    nlohmann::json hist = nlohmann::json::array();
+    for (const auto& e : result.history) hist.push_back(stats_json(e));
+    {
+      const auto tmp = ck.state().string() + ".tmp";
+      std::ofstream f(tmp);
+      f << nlohmann::json{{"epoch", epoch}, {"step", step}, {"options", fingerprint}, {"history", hist}}.dump(1) << "\n";
+      f.close();
+      fs::rename(tmp, ck.state());
+    }
+    if (cb.on_epoch) cb.on_epoch(es, result);
+  }
+
+  // The bundle.
+  Manifest m = new_manifest(arch);
+  for (int k = 0; k < kNumInputs; ++k) {
+    m.inputs[k].min = corpus.input_range[k].min;
+    m.inputs[k].max = corpus.input_range[k].max;
+  }
+  for (int k = 0; k < kNumOutputsC; ++k) {
+    m.outputs[k].min = corpus.output_range[k].min;
+    m.outputs[k].max = corpus.output_range[k].max;
+  }
+  m.train_hop_frames = 9;
+  m.created = iso_now();
+  m.git_revision = kGitRevision;
+  m.git_dirty = kGitDirty;
+  m.name = model_kind_name(o.kind) + "-w" + std::to_string(o.width) + "-s" + std::to_string(o.seed);
+  nlohmann::json hist = nlohmann::json::array();
+  for (const auto& e : result.history) hist.push_back(stats_json(e));
+  nlohmann::json dropped = nlohmann::json::object();
+  std::array<std::int64_t, int(InvalidReason::count)> inv{};
+  for (const auto& f : corpus.files)
+    for (int r = 0; r < int(InvalidReason::count); ++r) inv[r] += f.invalid[r];
+  for (int r = 0; r < int(InvalidReason::count); ++r) dropped[invalid_reason_name(InvalidReason(r))] = inv[r];
+  std::set<std::string> speakers;
+  for (const auto& f : corpus.files)
+    if (!f.speaker.empty()) speakers.insert(f.speaker);
+  m.training = {
+      {"corpus",
+       {{"name", corpus.name},
+        {"description", corpus.description},
+        {"files", corpus.files.size()},
+        {"speakers", speakers.size()},
+        {"hours", corpus.hours()},
+        {"split_hash", corpus.split_hash},
+        {"openface_version", corpus.openface_version},
+        {"train_windows", corpus.train.size()},
+        {"val_windows", corpus.val.size()},
+        {"windows_dropped", corpus.windows_dropped},
+        {"frames_invalid", dropped}}},
+      {"losses", o.kind == ModelKind::ed ? "mse_gaze + mse_head + mse_au"
+                 : o.kind == ModelKind::aed ? "mse_gaze + mse_head + mse_au + w*bce_adv"
+                                            : "bce_adv + cgan_l2_weight*(mse_gaze + mse_head + mse_au)"},
+      {"adv_weight", o.adv_weight},
+      {"cgan_l2_weight", o.cgan_l2_weight},
+      {"optimiser", {{"name", "adam"}, {"lr_g", o.lr_g}, {"lr_d", o.lr_d}, {"betas", {0.9, 0.999}}}},
+      {"batch", o.batch},
+      {"steps", step},
+      {"epochs", o.epochs},
+      {"unroll_k", o.unroll},
+      {"unroll_mode", "first_order"},
+      {"seed", o.seed},
+      {"threads", o.threads},
+      {"baseline_val_mse", result.baseline_mse},
+      {"history", hist}};
+  save_bundle(o.out_dir, m, *g, d.get());
+  return result;
+}
+
+}  // namespace behave::core
