@@ -54,7 +54,7 @@ target_include_directories(test_training PRIVATE ${CMAKE_SOURCE_DIR}/core/src)
 target_include_directories(test_training SYSTEM PRIVATE ${TORCH_INCLUDE_DIRS})
 
 behave_test(test_cli
-  SOURCES cli/test_cli_features.cpp
-  LIBS behave::features
+  SOURCES cli/test_cli_features.cpp cli/test_cli_train.cpp
+  LIBS behave::features nlohmann_json::nlohmann_json
   LABELS "cli")
 add_dependencies(test_cli behave)

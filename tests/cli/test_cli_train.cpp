@@ -1,0 +1,120 @@
+// `behave train` and `behave model info` as a user runs them, on a small generated corpus.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include <nlohmann/json.hpp>
+
+#include "process.hpp"
+#include "synth_corpus.hpp"
+#include "wav.hpp"
+
+using namespace behave::test;
+namespace fs = std::filesystem;
+
+namespace {
+
+class CliTrain : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = temp_dir("clitrain");
+    write_synth_corpus(dir_ + "/corpus", {3, 8.0, 11});
+  }
+  static void TearDownTestSuite() { fs::remove_all(dir_); }
+  static std::string read(const std::string& p) {
+    std::ifstream in(p);
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  }
+  static inline std::string dir_;
+};
+
+}  // namespace
+
+TEST_F(CliTrain, TrainsWritesTheBundleAndItsHistoryAndModelInfoReadsIt) {
+  const std::string out = dir_ + "/ed.behave";
+  RunResult r = run_program("behave", {"train", dir_ + "/corpus", "--model", "ed", "--width", "8", "--epochs", "2", "--batch",
+                                       "8", "--val-fraction", "0.34", "-q", "--no-cache", "-o", out},
+                            600);
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  EXPECT_NE(r.out.find("corpus " + dir_ + "/corpus: 3 files"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("epoch 2/2"), std::string::npos) << r.out;
+  for (const char* f : {"manifest.json", "generator.pt", "selftest.json", "loss.csv", "loss.svg", "checkpoint/state.json"})
+    EXPECT_TRUE(fs::exists(out + "/" + f)) << f;
+  const std::string csv = read(out + "/loss.csv");
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 3) << csv;
+  EXPECT_EQ(csv.rfind("epoch,step,loss_g", 0), 0u);
+  EXPECT_NE(read(out + "/loss.svg").find("<svg"), std::string::npos);
+
+  r = run_program("behave", {"model", "info", out});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  for (const char* s : {"ed_unet1d", "parameters", "window      120 frames at 30 fps", "behave-egemaps-v02-lld", "validation  MSE"})
+    EXPECT_NE(r.out.find(s), std::string::npos) << s << " in " << r.out;
+  r = run_program("behave", {"model", "info", out, "--json"});
+  ASSERT_EQ(r.exit_code, 0);
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["architecture"]["name"], "ed_unet1d");
+  EXPECT_EQ(j["training"]["epochs"], 2);
+
+  // A second run into the same directory is refused unless it resumes.
+  r = run_program("behave", {"train", dir_ + "/corpus", "--model", "ed", "-o", out, "-q"});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("--resume"), std::string::npos) << r.err;
+  r = run_program("behave", {"train", dir_ + "/corpus", "--model", "ed", "--width", "8", "--epochs", "3", "--batch", "8",
+                             "--val-fraction", "0.34", "-q", "--no-cache", "--resume", "-o", out},
+                  600);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("resuming after epoch 2"), std::string::npos) << r.out;
+
+  // A damaged bundle: model info refuses it, naming the file.
+  {
+    std::fstream f(out + "/generator.pt", std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(300);
+    f.put('\x11');
+  }
+  r = run_program("behave", {"model", "info", out});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find(out + "/generator.pt: sha256"), std::string::npos) << r.err;
+}
+
+TEST_F(CliTrain, BadCorporaGetClearErrors) {
+  fs::create_directories(dir_ + "/empty");
+  RunResult r = run_program("behave", {"train", dir_ + "/empty", "-o", dir_ + "/x.behave", "-q", "--no-cache"});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find(dir_ + "/empty"), std::string::npos) << r.err;
+
+  r = run_program("behave", {"train", dir_ + "/does-not-exist", "-o", dir_ + "/x.behave"});
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+
+  // A CSV without a required column.
+  fs::create_directories(dir_ + "/nocol");
+  fs::copy(dir_ + "/corpus/utt0.wav", dir_ + "/nocol/a.wav");
+  {
+    std::ifstream in(dir_ + "/corpus/utt0.csv");
+    std::ofstream out(dir_ + "/nocol/a.csv");
+    std::string line;
+    bool first = true;
+    while (std::getline(in, line)) {
+      if (first) {
+        const auto p = line.find(", AU12_r");
+        line.replace(p, 8, ", AU12_x");
+        first = false;
+      }
+      out << line << "\n";
+    }
+  }
+  r = run_program("behave", {"train", dir_ + "/nocol", "-o", dir_ + "/y.behave", "-q", "--no-cache"});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("a.csv"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("AU12_r"), std::string::npos) << r.err;
+
+  r = run_program("behave", {"train", dir_ + "/corpus", "--model", "gan", "-o", dir_ + "/z.behave"});
+  EXPECT_EQ(r.exit_code, 2);
+}
+
+TEST_F(CliTrain, HelpTellsTheOptions) {
+  const RunResult r = run_program("behave", {"train", "--help"});
+  EXPECT_EQ(r.exit_code, 0);
+  for (const char* s : {"--model", "--epochs", "--batch", "--lr-g", "--lr-d", "--unroll", "--width", "--seed", "--resume", "--threads"})
+    EXPECT_NE(r.out.find(s), std::string::npos) << s;
+}
