@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The README's test command: installs what is missing, builds, and runs every test with CTest:
-# first the Release build (FFTW), then everything again under ASan + UBSan with the other FFT
-# backend (KissFFT). Exits non-zero if any test fails.
+# first the Release build (FFTW), then everything but the training runs (label "train", slow
+# under sanitizers) again under ASan + UBSan with the other FFT backend (KissFFT). Exits
+# non-zero if any test fails.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 jobs=$(nproc)
@@ -13,7 +14,7 @@ cmake --preset release >/dev/null
 cmake --build --preset release --parallel "$jobs"
 ctest --preset release --parallel "$jobs"
 
-echo "== ASan + UBSan build (KissFFT): the whole suite again"
+echo "== ASan + UBSan build (KissFFT): the suite again, without the training runs"
 cmake --preset asan >/dev/null
 cmake --build --preset asan --parallel "$jobs"
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \

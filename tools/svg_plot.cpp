@@ -78,7 +78,17 @@ bool write_svg_plot(const std::string& path, const std::vector<Panel>& panels) {
         << "\" stroke=\"#eee\"/><text x=\"" << X(t) << "\" y=\"" << oy + mt + ph + 15 << "\" text-anchor=\"middle\">" << num(t)
         << "</text>\n";
     }
-    for (double t : ticks(y0, y1)) {
+    std::vector<double> yt;
+    if (pa.log_y) {  // 1, 2, 5 × 10^k inside the range (in log10 units)
+      for (int e = static_cast<int>(std::floor(y0)); e <= static_cast<int>(std::ceil(y1)); ++e)
+        for (double m : {1.0, 2.0, 5.0}) {
+          const double l = e + std::log10(m);
+          if (l >= y0 && l <= y1) yt.push_back(l);
+        }
+    } else {
+      yt = ticks(y0, y1);
+    }
+    for (double t : yt) {
       const std::string label = pa.log_y ? num(std::pow(10.0, t)) : num(t);
       s << "<line x1=\"" << ml << "\" x2=\"" << ml + pw << "\" y1=\"" << Yt(t) << "\" y2=\"" << Yt(t)
         << "\" stroke=\"#eee\"/><text x=\"" << ml - 5 << "\" y=\"" << Yt(t) + 4 << "\" text-anchor=\"end\">" << label

@@ -114,12 +114,8 @@ int run_train(TrainArgs a) {
   }
   if (tty) std::fprintf(stderr, "\r%70s\r", "");
   for (const auto& w : corpus.warnings) std::fprintf(stderr, "behave train: warning: %s\n", w.c_str());
-  int nval = 0;
-  for (const auto& f : corpus.files) nval += f.validation;
-  std::printf("corpus %s: %zu files (%d validation), %.2f h, %" PRId64 " frames; windows: %zu train, %zu validation, %" PRId64
-              " dropped\n",
-              a.corpus.c_str(), corpus.files.size(), nval, corpus.hours(), corpus.frames(), corpus.train.size(),
-              corpus.val.size(), corpus.windows_dropped);
+  std::printf("%s", corpus.summary().c_str());
+  if (!corpus.summary().empty() && corpus.summary().back() != '\n') std::printf("\n");
   const core::TrainOptions eff = core::resolve_train_options(a.opt, static_cast<std::int64_t>(corpus.train.size()));
   std::printf("model %s, width %d, %d epochs, batch %d, lr G %g, lr D %g, unroll %d, seed %" PRIu64 ", %d thread%s -> %s\n",
               a.model.c_str(), eff.width, eff.epochs, eff.batch, eff.lr_g, eff.lr_d, eff.unroll, eff.seed, eff.threads,
@@ -140,8 +136,10 @@ int run_train(TrainArgs a) {
   };
   cb.on_epoch = [&](const core::EpochStats& e, const core::TrainResult& r) {
     if (tty) std::fprintf(stderr, "\r%110s\r", "");
-    std::printf("epoch %d/%d  step %" PRId64 "  train G %.5f D %.5f  val MSE %.5f (gaze %.5f head %.5f AU %.5f; mean predictor %.5f)  %.1f s\n",
-                e.epoch, eff.epochs, e.step, e.loss_g, e.loss_d, e.val_mse, e.val_gaze, e.val_head, e.val_au, r.baseline_mse,
+    char dl[32] = "-";
+    if (eff.kind != core::ModelKind::ed) std::snprintf(dl, sizeof dl, "%.5f", e.loss_d);
+    std::printf("epoch %d/%d  step %" PRId64 "  train G %.5f D %s  val MSE %.5f (gaze %.5f head %.5f AU %.5f; mean predictor %.5f)  %.1f s\n",
+                e.epoch, eff.epochs, e.step, e.loss_g, dl, e.val_mse, e.val_gaze, e.val_head, e.val_au, r.baseline_mse,
                 e.seconds);
     std::fflush(stdout);
     fs::create_directories(a.out);
@@ -156,8 +154,8 @@ int run_train(TrainArgs a) {
     return 1;
   }
   write_history(a.out, r, eff.kind);
-  std::printf("bundle written: %s (manifest.json, generator.pt, discriminator.pt, selftest.json; loss.csv, loss.svg)\n",
-              a.out.c_str());
+  std::printf("bundle written: %s (manifest.json, generator.pt, %sselftest.json; loss.csv, loss.svg)\n", a.out.c_str(),
+              eff.kind == core::ModelKind::ed ? "" : "discriminator.pt, ");
   return 0;
 }
 

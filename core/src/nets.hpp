@@ -2,7 +2,8 @@
 // networks are built or run (LibTorch headers are slow to compile).
 // Layout (batch, channels, time) throughout. Parameter and buffer names follow model.md's
 // layer tables: inc.c1.weight, inc.bn1.running_mean, down1.c1.weight, dec_gaze.up1.c2.weight,
-// dec_gaze.out.weight, … (CGAN: fc_in, layer1, layer2, fc_out).
+// dec_gaze.out.weight, … (AED discriminator: inc, down1…down3, head; CGAN generator and
+// discriminator: fc_in, layer1, layer2, fc_out).
 // Thread safety: a module is used by one thread at a time (forward mutates nothing in eval
 // mode, but LibTorch does not promise it).
 #pragma once
@@ -27,7 +28,8 @@ class Generator : public torch::nn::Module {
 class Discriminator : public torch::nn::Module {
  public:
   // behaviour: (B, 28, T) in the §1 layout; speech: (B, 27, T). Returns logits (B, 1, P):
-  // P = ⌊T/8⌋ positions (AED patch head), 1 (time_linear, pool), or T (CGAN, per frame).
+  // P = ⌊T/8⌋ positions (AED patch head), 8·base_width (time_linear: the original head's one
+  // logit per channel), 1 (pool), or T (CGAN, per frame).
   virtual torch::Tensor forward(const torch::Tensor& behaviour, const torch::Tensor& speech) = 0;
 };
 
@@ -40,5 +42,35 @@ std::int64_t parameter_count(const torch::nn::Module& m);
 // Re-enables only the Dropout layers of a module in eval mode (inference.stochastic =
 // "dropout", model.md §7 item 4); set_dropout(m, false) turns them off again.
 void set_dropout(torch::nn::Module& m, bool active);
+
+// A Generator's eval-mode forward (model.md §7 item 4: BatchNorm running statistics, dropout
+// off), rebuilt for speed: each BatchNorm folded into its convolution, the three AED decoders
+// run as one grouped convolution per layer, channels-last activations and, with oneDNN,
+// prepacked weights with the ReLU fused. It copies the weights when built and never sees later
+// changes to the Generator; it has no stochastic mode (use the Generator with set_dropout).
+// Thread safety: run() changes nothing, but LibTorch does not promise that oneDNN's prepacked
+// contexts may be shared: use one InferenceNet per thread.
+class InferenceNet {
+ public:
+  virtual ~InferenceNet() = default;
+  // As Generator::forward in eval mode (within float rounding, ~1e-7): speech (B, 27, T),
+  // noise (B, noise_size) for the CGAN, undefined otherwise. Runs without autograd.
+  virtual torch::Tensor run(const torch::Tensor& speech, const torch::Tensor& noise) const = 0;
+  virtual int noise_size() const = 0;
+  // "onednn" or "aten", for the log.
+  virtual const char* backend() const = 0;
+};
+
+// automatic: onednn when LibTorch has oneDNN (mkldnn) and its prepacked convolution ops, else
+// aten (plain LibTorch convolutions on the folded weights). onednn when unavailable throws.
+enum class InferenceBackend { automatic, onednn, aten };
+
+// g must come from make_generator (any kind).
+std::shared_ptr<InferenceNet> make_inference_net(const Generator& g,
+                                                 InferenceBackend backend = InferenceBackend::automatic);
+
+// Process-wide: LibTorch's intra-op threads (torch::set_num_threads) and, when LibTorch's BLAS
+// is OpenBLAS, OpenBLAS's own pool, which torch::set_num_threads leaves at one thread per core.
+void set_compute_threads(int n);
 
 }  // namespace behave::core::nets

@@ -37,7 +37,7 @@ TEST_F(CliTrain, TrainsWritesTheBundleAndItsHistoryAndModelInfoReadsIt) {
                                        "8", "--val-fraction", "0.34", "-q", "--no-cache", "-o", out},
                             600);
   ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
-  EXPECT_NE(r.out.find("corpus " + dir_ + "/corpus: 3 files"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("3 files"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("epoch 2/2"), std::string::npos) << r.out;
   for (const char* f : {"manifest.json", "generator.pt", "selftest.json", "loss.csv", "loss.svg", "checkpoint/state.json"})
     EXPECT_TRUE(fs::exists(out + "/" + f)) << f;
