@@ -2,3 +2,9 @@ add_executable(bench_features bench_features.cpp)
 target_link_libraries(bench_features PRIVATE behave::features benchmark::benchmark)
 target_compile_definitions(bench_features PRIVATE
   BEHAVE_SAMPLE_WAV="${CMAKE_SOURCE_DIR}/models/samples/libri_sense_and_sensibility.wav")
+
+# One 120-frame window through the paper-size AED generator (model.md §2), one thread.
+add_executable(bench_model bench_model.cpp)
+target_include_directories(bench_model PRIVATE ${CMAKE_SOURCE_DIR}/core/src)
+target_include_directories(bench_model SYSTEM PRIVATE ${TORCH_INCLUDE_DIRS})
+target_link_libraries(bench_model PRIVATE behave::core_nn ${TORCH_LIBRARIES} benchmark::benchmark)

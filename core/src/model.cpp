@@ -212,6 +212,25 @@ struct Model::Impl {
   std::string dir;
   Manifest manifest;
   std::shared_ptr<nets::Generator> gen;
+  // The fast eval-mode path (folded BatchNorm, prepacked convolutions). One net per concurrent
+  // caller: LibTorch does not promise that prepacked state may be shared between threads.
+  std::mutex pool_mutex;
+  std::vector<std::shared_ptr<nets::InferenceNet>> pool;
+  std::shared_ptr<nets::InferenceNet> acquire() {
+    {
+      std::lock_guard<std::mutex> lock(pool_mutex);
+      if (!pool.empty()) {
+        auto n = pool.back();
+        pool.pop_back();
+        return n;
+      }
+    }
+    return nets::make_inference_net(*gen);
+  }
+  void release(std::shared_ptr<nets::InferenceNet> n) {
+    std::lock_guard<std::mutex> lock(pool_mutex);
+    pool.push_back(std::move(n));
+  }
   // Stochastic dropout needs a module in a different mode and the global RNG: one at a time.
   std::mutex dropout_mutex;
   std::shared_ptr<nets::Generator> dropout_gen;
@@ -228,6 +247,7 @@ Model Model::load(const std::string& dir, std::vector<std::string>* warnings) {
   impl->dir = dir;
   impl->manifest = read_manifest(dir, warnings);
   impl->gen = load_generator(dir, impl->manifest);
+  impl->pool.push_back(nets::make_inference_net(*impl->gen));
   for (const auto& c : impl->manifest.inputs) {
     impl->in_min.push_back(static_cast<float>(c.min));
     impl->in_scale.push_back(static_cast<float>(c.max > c.min ? 1.0 / (c.max - c.min) : 1.0));
@@ -294,10 +314,14 @@ void Model::run_normalised(const float* x, int batch, int frames, float* out, co
       }
     }
   }
-  torch::InferenceMode guard;
-  const auto xt = torch::from_blob(const_cast<float*>(x), {batch, 27, frames});
-  const auto y = g.forward(xt, z).contiguous();
-  std::copy_n(y.data_ptr<float>(), std::size_t(batch) * 28 * frames, out);
+  auto net = impl_->acquire();
+  {
+    torch::InferenceMode guard;
+    const auto xt = torch::from_blob(const_cast<float*>(x), {batch, 27, frames});
+    const auto y = net->run(xt, z).contiguous();
+    std::copy_n(y.data_ptr<float>(), std::size_t(batch) * 28 * frames, out);
+  }
+  impl_->release(std::move(net));
 }
 
 void Model::run(const float* x, int batch, int frames, float* out, const InferenceOptions& opt,

@@ -46,15 +46,17 @@ void set_dropout(torch::nn::Module& m, bool active);
 // A Generator's eval-mode forward (model.md §7 item 4: BatchNorm running statistics, dropout
 // off), rebuilt for speed: each BatchNorm folded into its convolution, the three AED decoders
 // run as one grouped convolution per layer, channels-last activations and, with oneDNN,
-// prepacked weights with the ReLU fused. It copies the weights when built and never sees later
-// changes to the Generator; it has no stochastic mode (use the Generator with set_dropout).
+// prepacked weights with the ReLU fused. It reads the BatchNorm running statistics whatever the
+// Generator's mode, copies the weights when built and never sees later changes to the
+// Generator; it has no stochastic mode (use the Generator with set_dropout for that).
 // Thread safety: run() changes nothing, but LibTorch does not promise that oneDNN's prepacked
 // contexts may be shared: use one InferenceNet per thread.
 class InferenceNet {
  public:
   virtual ~InferenceNet() = default;
   // As Generator::forward in eval mode (within float rounding, ~1e-7): speech (B, 27, T),
-  // noise (B, noise_size) for the CGAN, undefined otherwise. Runs without autograd.
+  // noise (B, noise_size) for the CGAN, undefined otherwise. Runs without autograd; the result
+  // is an ordinary tensor (an inference tensor only if the caller is in InferenceMode).
   virtual torch::Tensor run(const torch::Tensor& speech, const torch::Tensor& noise) const = 0;
   virtual int noise_size() const = 0;
   // "onednn" or "aten", for the log.

@@ -148,7 +148,7 @@ TrainResult train(const Corpus& corpus, const TrainOptions& options, const Train
   const TrainOptions o = resolve_train_options(options, static_cast<std::int64_t>(corpus.train.size()));
   const int T = 120;
 
-  torch::set_num_threads(std::max(1, o.threads));
+  nets::set_compute_threads(std::max(1, o.threads));
   torch::manual_seed(o.seed);
 
   Architecture arch;

@@ -123,12 +123,16 @@ TEST_F(Bundle, RoundTripGivesBitIdenticalOutputs) {
   const auto x = torch::rand({3, 27, 120});
   std::vector<float> out(3 * 28 * 120);
   m.run_normalised(x.data_ptr<float>(), 3, 120, out.data());
-  torch::Tensor want;
+  // Bit-identical to the same inference path on the generator that was saved...
+  torch::Tensor want, module;
   {
     torch::InferenceMode guard;
-    want = gen_->forward(x, {}).contiguous();
+    want = nets::make_inference_net(*gen_)->run(x, {}).contiguous();
+    module = gen_->forward(x, {}).contiguous();
   }
   for (std::size_t i = 0; i < out.size(); ++i) ASSERT_EQ(out[i], want.data_ptr<float>()[i]) << i;
+  // ...and equal to the training module's eval forward up to float rounding (folded BatchNorm).
+  for (std::size_t i = 0; i < out.size(); ++i) ASSERT_NEAR(out[i], module.data_ptr<float>()[i], 1e-6) << i;
   // Denormalised output: y = min + y'·(max − min), inside each channel's training range.
   std::vector<float> raw(out.size());
   m.run(x.data_ptr<float>(), 3, 120, raw.data());
