@@ -8,7 +8,7 @@ target_link_libraries(behave_core
 
 # behave_core_nn: the networks, bundles' weights, inference and training (LibTorch, behind
 # the public headers: only these translation units include torch).
-add_library(behave_core_nn STATIC src/nets.cpp src/model.cpp src/gan_step.cpp src/train.cpp)
+add_library(behave_core_nn STATIC src/nets.cpp src/model.cpp src/gan_step.cpp src/train.cpp src/generate.cpp)
 add_library(behave::core_nn ALIAS behave_core_nn)
 target_include_directories(behave_core_nn PUBLIC include PRIVATE src)
 target_include_directories(behave_core_nn SYSTEM PRIVATE ${TORCH_INCLUDE_DIRS})

@@ -40,7 +40,7 @@ behave_test(test_core_corpus
 
 # Networks, bundles and training: the translation units that include LibTorch.
 behave_test(test_core_nn
-  SOURCES unit/test_nets.cpp unit/test_bundle.cpp
+  SOURCES unit/test_nets.cpp unit/test_bundle.cpp unit/test_generate.cpp
   LIBS behave::core_nn ${TORCH_LIBRARIES}
   LABELS "unit")
 target_include_directories(test_core_nn PRIVATE ${CMAKE_SOURCE_DIR}/core/src)

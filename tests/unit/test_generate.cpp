@@ -1,0 +1,119 @@
+// Sliding-window generation (model.md §10): the window grid, silence padding, and the
+// combination of overlapping predictions for L = 0 and for the largest look-ahead.
+#include <gtest/gtest.h>
+
+#include <torch/torch.h>
+
+#include <filesystem>
+#include <random>
+
+#include "behave/core/generate.hpp"
+#include "behave/core/model.hpp"
+#include "bundle_io.hpp"
+#include "nets.hpp"
+#include "wav.hpp"
+
+using namespace behave::core;
+
+namespace {
+
+const Model& model() {
+  static const Model m = [] {
+    const std::string dir = behave::test::temp_dir("gen") + "/m.behave";
+    Architecture a;
+    a.base_width = 8;
+    torch::manual_seed(9);
+    auto g = nets::make_generator(a);
+    Manifest mf = new_manifest(a);
+    for (auto& c : mf.inputs) { c.min = -2; c.max = 30; }
+    for (std::size_t i = 0; i < mf.outputs.size(); ++i) { mf.outputs[i].min = -1; mf.outputs[i].max = 1 + 0.1 * i; }
+    mf.created = "2026-12-13T00:00:00Z";
+    mf.git_revision = "test";
+    g->eval();
+    save_bundle(dir, mf, *g, nullptr);
+    return Model::load(dir);
+  }();
+  return m;
+}
+
+std::vector<std::array<float, 27>> random_features(int n, unsigned seed) {
+  std::mt19937 gen(seed);
+  std::uniform_real_distribution<float> u(0.f, 25.f);
+  std::vector<std::array<float, 27>> f(static_cast<std::size_t>(n));
+  for (auto& a : f)
+    for (auto& v : a) v = u(gen);
+  return f;
+}
+
+// The model's raw prediction for window j (ending at frame 9j + 8), position p.
+std::vector<float> window_prediction(const std::vector<std::array<float, 27>>& feats, std::int64_t j) {
+  const int T = 120;
+  const auto& sf = model().manifest().feature_extractor.silence_features;
+  std::vector<float> raw(T * 27), x(27 * T), y(28 * T);
+  for (int p = 0; p < T; ++p) {
+    const std::int64_t t = 9 * j + 8 - 119 + p;
+    for (int c = 0; c < 27; ++c)
+      raw[p * 27 + c] = (t >= 0 && t < std::int64_t(feats.size())) ? feats[std::size_t(t)][c] : float(sf[std::size_t(c)]);
+  }
+  model().normalise_inputs(raw.data(), T, x.data());
+  model().run(x.data(), 1, T, y.data());
+  return y;
+}
+
+}  // namespace
+
+TEST(Generate, NoLookAheadTakesTheNewestFramesOfEachWindow) {
+  const auto feats = random_features(250, 1);
+  StitchOptions o;  // hop 9, L = 0
+  const auto out = generate_sequence(model(), feats, o);
+  ASSERT_EQ(out.size(), feats.size());
+  for (std::int64_t t : {0, 1, 8, 9, 100, 242, 249}) {
+    const std::int64_t j = t / 9;  // j*(t) = min{j : 9j + 8 ≥ t}
+    const auto y = window_prediction(feats, j);
+    const int p = static_cast<int>(t - (9 * j + 8) + 119);
+    for (int c = 0; c < 28; ++c) EXPECT_NEAR(out[std::size_t(t)][c], y[std::size_t(c) * 120 + p], 2e-5) << "t " << t << " c " << c;
+  }
+}
+
+TEST(Generate, FullLookAheadAveragesEveryWindowContainingTheFrame) {
+  const auto feats = random_features(200, 2);
+  StitchOptions o;
+  o.lookahead_frames = 111;
+  o.batch = 5;
+  const auto out = generate_sequence(model(), feats, o);
+  for (std::int64_t t : {0, 50, 130, 199}) {
+    std::vector<double> mean(28, 0.0);
+    int n = 0;
+    for (std::int64_t j = 0; 9 * j + 8 - 119 <= t; ++j) {
+      if (9 * j + 8 < t) continue;
+      const auto y = window_prediction(feats, j);
+      const int p = static_cast<int>(t - (9 * j + 8) + 119);
+      for (int c = 0; c < 28; ++c) mean[std::size_t(c)] += y[std::size_t(c) * 120 + p];
+      ++n;
+    }
+    EXPECT_TRUE(n == 13 || n == 14) << "t " << t << ": " << n << " windows";
+    for (int c = 0; c < 28; ++c) EXPECT_NEAR(out[std::size_t(t)][c], mean[std::size_t(c)] / n, 5e-5) << "t " << t << " c " << c;
+  }
+}
+
+TEST(Generate, OutputsStayInTheTrainingRangeAndOptionsAreChecked) {
+  const auto feats = random_features(100, 3);
+  const auto out = generate_sequence(model(), feats, {});
+  for (const auto& f : out)
+    for (int c = 0; c < 28; ++c) {
+      ASSERT_GE(f[c], -1.0f);
+      ASSERT_LE(f[c], 1.0f + 0.1f * c + 1e-5f);
+    }
+  StitchOptions bad;
+  bad.hop_frames = 200;
+  EXPECT_THROW(generate_sequence(model(), feats, bad), std::invalid_argument);
+  bad.hop_frames = 9;
+  bad.lookahead_frames = 112;
+  EXPECT_THROW(generate_sequence(model(), feats, bad), std::invalid_argument);
+  // Stochastic dropout with a seed: reproducible, and different from eval mode.
+  StitchOptions s;
+  s.inference = {Stochastic::dropout, 7};
+  const auto a = generate_sequence(model(), feats, s), b = generate_sequence(model(), feats, s);
+  EXPECT_EQ(a, b);
+  EXPECT_NE(a, out);
+}
