@@ -1,5 +1,5 @@
 # behave_core: frames and channels, the manifest, the corpus reader (no LibTorch).
-add_library(behave_core STATIC src/channels.cpp src/manifest.cpp src/corpus.cpp src/postprocess.cpp)
+add_library(behave_core STATIC src/channels.cpp src/manifest.cpp src/corpus.cpp src/postprocess.cpp src/formats.cpp)
 add_library(behave::core ALIAS behave_core)
 target_include_directories(behave_core PUBLIC include PRIVATE src)
 target_link_libraries(behave_core

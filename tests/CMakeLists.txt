@@ -34,7 +34,7 @@ behave_test(test_modules_unit
   LABELS "unit")
 
 behave_test(test_core_corpus
-  SOURCES unit/test_corpus.cpp unit/test_postprocess.cpp
+  SOURCES unit/test_corpus.cpp unit/test_postprocess.cpp unit/test_formats.cpp
   LIBS behave::core
   LABELS "unit")
 

@@ -7,6 +7,7 @@
 #include "behave/features/extractor.hpp"
 #include "behave/version.hpp"
 #include "features_cmd.hpp"
+#include "generate_cmd.hpp"
 #include "train_cmd.hpp"
 
 int main(int argc, char** argv) {
@@ -21,6 +22,7 @@ int main(int argc, char** argv) {
   int exit_code = 0;
   behave::tools::add_features_command(app, exit_code);
   behave::tools::add_train_command(app, exit_code);
+  behave::tools::add_generate_command(app, exit_code);
   behave::tools::add_model_command(app, exit_code);
   try {
     app.parse(argc, argv);

@@ -56,6 +56,40 @@ TEST_F(CliTrain, TrainsWritesTheBundleAndItsHistoryAndModelInfoReadsIt) {
   EXPECT_EQ(j["architecture"]["name"], "ed_unet1d");
   EXPECT_EQ(j["training"]["epochs"], 2);
 
+  // behave generate with the bundle, in each format (formats are checked byte by byte in
+  // test_formats; here: the files a user gets).
+  const std::string wav = dir_ + "/corpus/utt1.wav";
+  for (const std::string fmt : {"openface", "greta", "jsonl"}) {
+    const std::string o = dir_ + "/gen." + fmt;
+    r = run_program("behave", {"generate", wav, "-m", out, "-o", o, "--format", fmt});
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    EXPECT_NE(r.out.find("frames"), std::string::npos) << r.out;
+    const std::string text = read(o);
+    const auto lines = std::count(text.begin(), text.end(), '\n');
+    if (fmt == "openface") {
+      EXPECT_EQ(text.rfind("frame,face_id,timestamp,confidence,success,gaze_0_x", 0), 0u);
+      EXPECT_NEAR(double(lines - 1), 8.0 * 30, 4);  // 30 fps over 8 s
+    } else if (fmt == "greta") {
+      EXPECT_EQ(text.rfind("timestamp,gaze_0_x", 0), 0u);
+      EXPECT_NEAR(double(lines - 1), 8.0 * 25, 4);  // resampled to 25 fps
+    } else {
+      EXPECT_EQ(text.rfind("{\"type\":\"hello\"", 0), 0u);
+      EXPECT_NE(text.find("{\"type\":\"end\""), std::string::npos);
+    }
+  }
+  for (const std::string sm : {"causal", "none"}) {
+    r = run_program("behave", {"generate", wav, "-m", out, "-o", dir_ + "/gen.sm.csv", "--smoothing", sm, "-q"});
+    EXPECT_EQ(r.exit_code, 0) << sm << ": " << r.err;
+  }
+  r = run_program("behave", {"generate", dir_ + "/missing.wav", "-m", out, "-o", dir_ + "/x.csv"});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("missing.wav: no such file"), std::string::npos) << r.err;
+  r = run_program("behave", {"generate", wav, "-m", dir_ + "/nobundle", "-o", dir_ + "/x.csv"});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("nobundle"), std::string::npos) << r.err;
+  r = run_program("behave", {"generate", wav, "-m", out, "-o", dir_ + "/x.csv", "--stochastic", "noise"});
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+
   // A second run into the same directory is refused unless it resumes.
   r = run_program("behave", {"train", dir_ + "/corpus", "--model", "ed", "-o", out, "-q"});
   EXPECT_EQ(r.exit_code, 1);

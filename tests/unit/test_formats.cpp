@@ -316,7 +316,7 @@ TEST(Formats, GretaCsvHeaderRowsAndTimestamps) {
   for (std::size_t j = 0; j < 75; ++j) {
     const auto f = split_fields(lines[j + 1]);
     ASSERT_EQ(f.size(), 32u);
-    EXPECT_EQ(f[0], format_fixed((j + 0.5) / 25.0, 3));
+    EXPECT_EQ(f[0], format_fixed((static_cast<double>(j) + 0.5) / 25.0, 3));
     EXPECT_EQ(f[9], "0.0");
     EXPECT_EQ(f[10], "0.0");
     EXPECT_EQ(f[11], "0.0");
@@ -404,7 +404,7 @@ TEST(Formats, GretaCsvInterpolatesAcrossSeqGap) {
   const auto lines = split_lines(os.str());
   ASSERT_EQ(lines.size(), 6u);
   for (std::size_t j = 0; j < 5; ++j) {
-    const double t = (j + 0.5) / 25.0;
+    const double t = (static_cast<double>(j) + 0.5) / 25.0;
     const auto f = split_fields(lines[j + 1]);
     EXPECT_EQ(f[12], format_fixed(6.0 * (t - 1.0 / 60.0), 3)) << j;
   }
@@ -427,7 +427,7 @@ TEST(Formats, OpenFaceCsv) {
     ASSERT_EQ(f.size(), 53u);
     EXPECT_EQ(f[0], std::to_string(k + 1));
     EXPECT_EQ(f[1], "0");
-    EXPECT_EQ(f[2], format_fixed((k + 0.5) / 30.0, 3));
+    EXPECT_EQ(f[2], format_fixed((static_cast<double>(k) + 0.5) / 30.0, 3));
     EXPECT_EQ(f[3], "1.00");
     EXPECT_EQ(f[4], "1");
   }

@@ -1,0 +1,181 @@
+#include "generate_cmd.hpp"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <memory>
+#include <string>
+
+#include "behave/core/formats.hpp"
+#include "behave/core/generate.hpp"
+#include "behave/core/model.hpp"
+#include "behave/core/postprocess.hpp"
+#include "behave/features/audio.hpp"
+#include "behave/features/extractor.hpp"
+
+namespace behave::tools {
+
+namespace {
+
+struct GenerateArgs {
+  std::string input, bundle, output, format = "openface", smoothing = "paper", stochastic = "none", weights = "uniform";
+  int hop = 9;
+  double lookahead_ms = 0;
+  std::uint64_t seed = 0;
+  int threads = 1;
+  bool quiet = false;
+};
+
+int run_generate(const GenerateArgs& a) {
+  const auto t0 = std::chrono::steady_clock::now();
+  std::vector<std::string> warnings;
+  std::unique_ptr<core::Model> model;
+  try {
+    model = std::make_unique<core::Model>(core::Model::load(a.bundle, &warnings));
+  } catch (const core::BundleError& e) {
+    std::fprintf(stderr, "behave generate: %s\n", e.what());
+    return 1;
+  }
+  for (const auto& w : warnings) std::fprintf(stderr, "behave generate: warning: %s\n", w.c_str());
+  features::AudioInfo info;
+  std::vector<float> audio;
+  try {
+    audio = features::load_audio(a.input, &info);
+  } catch (const features::AudioError& e) {
+    std::fprintf(stderr, "behave generate: %s\n", e.what());
+    return 1;
+  }
+  const features::Features f = features::extract(audio);
+  if (f.frames.empty()) {
+    std::fprintf(stderr, "behave generate: %s: too short: %.3f s of audio gives no 30 fps frame\n", a.input.c_str(),
+                 info.duration_s());
+    return 1;
+  }
+  std::vector<std::array<float, 27>> feats;
+  feats.reserve(f.frames.size());
+  for (const auto& fr : f.frames) feats.push_back(fr.v);
+
+  core::StitchOptions so;
+  so.hop_frames = a.hop;
+  so.lookahead_frames = static_cast<int>(std::ceil(a.lookahead_ms * 30.0 / 1000.0 - 1e-9));
+  so.weights = a.weights == "hann" ? core::StitchOptions::Weights::hann : core::StitchOptions::Weights::uniform;
+  so.inference.seed = a.seed;
+  so.inference.stochastic = a.stochastic == "dropout" ? core::Stochastic::dropout
+                            : a.stochastic == "noise" ? core::Stochastic::noise
+                                                      : core::Stochastic::none;
+  if (so.inference.stochastic == core::Stochastic::noise && model->manifest().architecture.kind != core::ModelKind::cgan) {
+    std::fprintf(stderr, "behave generate: --stochastic noise needs a CGAN bundle; %s is %s\n", a.bundle.c_str(),
+                 core::architecture_name(model->manifest().architecture.kind).c_str());
+    return 2;
+  }
+  const bool bar = !a.quiet && isatty(STDERR_FILENO) && feats.size() > 30 * 120;
+  std::vector<core::BehaviourVec> seq;
+  try {
+    core::check_stitch_options(so, model->window_frames());
+    seq = core::generate_sequence(*model, feats, so, [&](double p) {
+      if (bar) std::fprintf(stderr, "\rbehave generate: %5.1f %%", 100.0 * p);
+    });
+  } catch (const std::invalid_argument& e) {
+    std::fprintf(stderr, "behave generate: %s\n", e.what());
+    return 2;
+  }
+  if (bar) std::fprintf(stderr, "\r%40s\r", "");
+
+  // Post-processing: the paper's offline filters, the daemon's causal ones, or none.
+  core::BlinkRule blink;
+  blink.range_min = model->manifest().outputs[27].min;
+  blink.range_max = model->manifest().outputs[27].max;
+  std::vector<std::string> log;
+  if (a.smoothing == "paper") {
+    log = core::postprocess_offline(seq, core::OfflineSmoothing{}, blink);
+  } else if (a.smoothing == "causal") {
+    core::CausalSmoothing cs = core::CausalSmoothing::defaults();
+    cs.blink = blink;
+    core::CausalSmoother sm(cs);
+    std::vector<core::BehaviourVec> out;
+    out.reserve(seq.size());
+    core::BehaviourVec o{};
+    for (const auto& fr : seq)
+      if (sm.push(fr, o)) out.push_back(o);
+    for (int k = 0; k < sm.delay_frames(); ++k)  // flush: hold the last frame
+      if (sm.push(seq.back(), o)) out.push_back(o);
+    out.resize(seq.size());
+    seq.swap(out);
+    log.push_back("causal smoothers, aligned delay " + std::to_string(sm.delay_frames()) + " frames (content time kept)");
+  }
+
+  std::vector<core::BehaviourFrame> frames(seq.size());
+  for (std::size_t k = 0; k < seq.size(); ++k) {
+    frames[k].seq = k;
+    frames[k].v = seq[k];
+  }
+  std::ofstream out(a.output, std::ios::binary);
+  if (!out) {
+    std::fprintf(stderr, "behave generate: %s: cannot write\n", a.output.c_str());
+    return 1;
+  }
+  try {
+    if (a.format == "greta") core::write_greta_csv(out, frames);
+    else if (a.format == "openface") core::write_openface_csv(out, frames);
+    else core::write_jsonl(out, frames, model->manifest().name, info.duration_s());
+  } catch (const std::invalid_argument& e) {
+    std::fprintf(stderr, "behave generate: %s\n", e.what());
+    return 1;
+  }
+  out.close();
+  if (!out) {
+    std::fprintf(stderr, "behave generate: %s: write failed\n", a.output.c_str());
+    return 1;
+  }
+  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (!a.quiet) {
+    std::printf("behave generate: %s (%.2f s) with %s -> %s\n", a.input.c_str(), info.duration_s(), a.bundle.c_str(),
+                a.output.c_str());
+    std::printf("  frames      %zu at 30 fps, format %s%s\n", frames.size(), a.format.c_str(),
+                a.format == "greta" ? " (resampled to Greta's 25 fps)" : "");
+    std::printf("  windows     hop %d frames, look-ahead %d frames, %s weights, stochastic %s\n", so.hop_frames,
+                so.lookahead_frames, a.weights.c_str(), a.stochastic.c_str());
+    for (const auto& l : log) std::printf("  smoothing   %s\n", l.c_str());
+    std::printf("  time        %.2f s (%.0fx real time)\n", secs, secs > 0 ? info.duration_s() / secs : 0.0);
+  }
+  return 0;
+}
+
+}  // namespace
+
+void add_generate_command(CLI::App& app, int& exit_code) {
+  auto a = std::make_shared<GenerateArgs>();
+  CLI::App* cmd = app.add_subcommand("generate",
+                                     "Generate facial behaviour (AUs, head rotation, gaze) for a whole recording with a trained "
+                                     "bundle: sliding 120-frame windows, stitched, denormalised and post-processed.");
+  cmd->add_option("IN", a->input, "Speech audio file")->required();
+  cmd->add_option("-m,--model", a->bundle, "Model bundle directory")->required();
+  cmd->add_option("-o,--output", a->output, "Output file")->required();
+  cmd->add_option("--format", a->format,
+                  "openface (OpenFace 2.x CSV, 30 fps), greta (Greta's AU Parser CSV, 25 fps) or jsonl (hello, frame and end "
+                  "messages)")
+      ->check(CLI::IsMember({"greta", "openface", "jsonl"}))
+      ->default_val("openface");
+  cmd->add_option("--smoothing", a->smoothing,
+                  "paper (Savitzky-Golay per group and the AU45 blink rule), causal (the daemon's filters) or none")
+      ->check(CLI::IsMember({"paper", "causal", "none"}))
+      ->default_val("paper");
+  cmd->add_option("--hop-frames", a->hop, "Window hop in 30 fps frames (9 = 300 ms)")->check(CLI::Range(1, 120))->default_val(9);
+  cmd->add_option("--lookahead-ms", a->lookahead_ms, "Model look-ahead: average the windows ending up to this much after a frame")
+      ->check(CLI::Range(0.0, 4000.0))
+      ->default_val(0);
+  cmd->add_option("--weights", a->weights, "Overlap weights: uniform or hann")->check(CLI::IsMember({"uniform", "hann"}))->default_val("uniform");
+  cmd->add_option("--stochastic", a->stochastic, "none (eval mode), dropout, or noise (CGAN)")
+      ->check(CLI::IsMember({"none", "dropout", "noise"}))
+      ->default_val("none");
+  cmd->add_option("--seed", a->seed, "Seed of the stochastic modes (reseeded per window)")->default_val(0);
+  cmd->add_flag("-q,--quiet", a->quiet, "No summary, no progress");
+  cmd->footer("Example:\n  behave generate speech.wav -m models/default -o speech.greta.csv --format greta\n\n"
+              "Exit status: 0 on success, 1 when the audio or the bundle cannot be used, 2 on a usage error.");
+  cmd->callback([a, &exit_code] { exit_code = run_generate(*a); });
+}
+
+}  // namespace behave::tools
