@@ -12,6 +12,7 @@
 #include "behave/core/model.hpp"
 #include "bundle_io.hpp"
 #include "nets.hpp"
+#include "seed_mix.hpp"
 
 namespace behave::core {
 
@@ -20,14 +21,6 @@ namespace fs = std::filesystem;
 namespace {
 
 constexpr std::uint64_t kSelftestSeed = 20221107;  // any fixed value; recorded in selftest.json
-
-std::uint64_t mix(std::uint64_t a, std::uint64_t b) {
-  // splitmix64 of the pair: a well-spread seed per (seed, window index).
-  std::uint64_t z = a * 0x9E3779B97F4A7C15ull + b + 0x632BE59BD9B4E019ull;
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
 
 std::vector<float> selftest_input(int frames) {
   std::mt19937_64 gen(kSelftestSeed);
@@ -278,7 +271,7 @@ void Model::run_normalised(const float* x, int batch, int frames, float* out, co
                            const std::uint64_t* window_index) const {
   nets::Generator& g = *impl_->gen;
   const int nz = g.noise_size();
-  auto window_seed = [&](int b) { return mix(opt.seed, window_index ? window_index[b] : std::uint64_t(b)); };
+  auto window_seed = [&](int b) { return mix_seed(opt.seed, window_index ? window_index[b] : std::uint64_t(b)); };
   if (opt.stochastic == Stochastic::dropout) {
     std::lock_guard<std::mutex> lock(impl_->dropout_mutex);
     if (!impl_->dropout_gen) {

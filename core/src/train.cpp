@@ -16,6 +16,7 @@
 #include "bundle_io.hpp"
 #include "gan_step.hpp"
 #include "nets.hpp"
+#include "seed_mix.hpp"
 
 namespace behave::core {
 
@@ -24,13 +25,6 @@ namespace fs = std::filesystem;
 namespace {
 
 constexpr std::int64_t kDefaultMaxSteps = 1000 * ((2437 + 31) / 32);  // model.md §6.2
-
-std::uint64_t mix(std::uint64_t a, std::uint64_t b) {
-  std::uint64_t z = a * 0x9E3779B97F4A7C15ull + b + 0x2545F4914F6CDD1Dull;
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
 
 // Each file's normalised features and targets, channel-major (C × frames).
 struct FileData {
@@ -258,9 +252,9 @@ TrainResult train(const Corpus& corpus, const TrainOptions& options, const Train
   for (int epoch = start_epoch; epoch <= o.epochs; ++epoch) {
     const auto t_epoch = std::chrono::steady_clock::now();
     std::iota(order.begin(), order.end(), std::size_t(0));
-    std::mt19937_64 shuffle_rng(mix(o.seed, std::uint64_t(epoch)));
+    std::mt19937_64 shuffle_rng(mix_seed(o.seed, std::uint64_t(epoch)));
     std::shuffle(order.begin(), order.end(), shuffle_rng);
-    std::mt19937_64 noise_rng(mix(o.seed ^ 0x5eedULL, std::uint64_t(epoch)));
+    std::mt19937_64 noise_rng(mix_seed(o.seed ^ 0x5eedULL, std::uint64_t(epoch)));
     g->train();
     if (d) d->train();
     EpochStats es;
