@@ -34,18 +34,18 @@ struct FileData {
 
 std::vector<FileData> normalise_corpus(const Corpus& c) {
   std::vector<FileData> out(c.files.size());
+  // x' = (x − min)·scale with scale = 1/(max − min), or 1 for a constant channel.
+  auto scaling = [](const auto& ranges, auto& min, auto& scale) {
+    for (std::size_t k = 0; k < ranges.size(); ++k) {
+      min[k] = static_cast<float>(ranges[k].min);
+      const double r = ranges[k].max - ranges[k].min;
+      scale[k] = static_cast<float>(r > 0 ? 1.0 / r : 1.0);
+    }
+  };
   std::array<float, kNumInputs> imin{}, iscale{};
   std::array<float, kNumOutputsC> omin{}, oscale{};
-  for (int k = 0; k < kNumInputs; ++k) {
-    imin[k] = static_cast<float>(c.input_range[k].min);
-    const double r = c.input_range[k].max - c.input_range[k].min;
-    iscale[k] = static_cast<float>(r > 0 ? 1.0 / r : 1.0);
-  }
-  for (int k = 0; k < kNumOutputsC; ++k) {
-    omin[k] = static_cast<float>(c.output_range[k].min);
-    const double r = c.output_range[k].max - c.output_range[k].min;
-    oscale[k] = static_cast<float>(r > 0 ? 1.0 / r : 1.0);
-  }
+  scaling(c.input_range, imin, iscale);
+  scaling(c.output_range, omin, oscale);
   for (std::size_t f = 0; f < c.files.size(); ++f) {
     const auto& cf = c.files[f];
     FileData& d = out[f];
@@ -102,6 +102,12 @@ EpochStats stats_from_json(const nlohmann::json& j) {
   e.val_mse = j.at("val_mse");
   e.seconds = j.at("seconds");
   return e;
+}
+
+nlohmann::json history_json(const std::vector<EpochStats>& h) {
+  nlohmann::json a = nlohmann::json::array();
+  for (const auto& e : h) a.push_back(stats_json(e));
+  return a;
 }
 
 nlohmann::json options_fingerprint(const TrainOptions& o, const Corpus& c) {
@@ -336,8 +342,7 @@ TrainResult train(const Corpus& corpus, const TrainOptions& options, const Train
       f << save_optimizer(*opt_d);
     }
     torch::save(at::detail::getDefaultCPUGenerator().get_state(), (ck.dir / "rng.pt").string());
-    nlohmann::json hist = nlohmann::json::array();
-    for (const auto& e : result.history) hist.push_back(stats_json(e));
+    const nlohmann::json hist = history_json(result.history);
     {
       const auto tmp = ck.state().string() + ".tmp";
       std::ofstream f(tmp);
@@ -363,8 +368,7 @@ TrainResult train(const Corpus& corpus, const TrainOptions& options, const Train
   m.git_revision = kGitRevision;
   m.git_dirty = kGitDirty;
   m.name = model_kind_name(o.kind) + "-w" + std::to_string(o.width) + "-s" + std::to_string(o.seed);
-  nlohmann::json hist = nlohmann::json::array();
-  for (const auto& e : result.history) hist.push_back(stats_json(e));
+  const nlohmann::json hist = history_json(result.history);
   nlohmann::json dropped = nlohmann::json::object();
   std::array<std::int64_t, int(InvalidReason::count)> inv{};
   for (const auto& f : corpus.files)

@@ -80,12 +80,6 @@ const std::complex<float>* RealFft::output() const {
 void RealFft::forward() { fftwf_execute(impl_->plan); }
 
 const char* fft_backend() { return "FFTW3"; }
-void RealFft::forward(const float* in, std::complex<float>* out) {
-  std::memcpy(input(), in, sizeof(float) * static_cast<std::size_t>(n_));
-  forward();
-  std::copy_n(output(), n_ / 2 + 1, out);
-}
-
 #else
 // KissFFT (BSD): the default when the build avoids GPL code; about 4x slower than FFTW here.
 struct RealFft::Impl {
@@ -112,14 +106,14 @@ void RealFft::forward() {
   kiss_fftr(impl_->cfg, impl_->in.data(), reinterpret_cast<kiss_fft_cpx*>(impl_->out.data()));
 }
 
+const char* fft_backend() { return "KissFFT"; }
+#endif
+
 void RealFft::forward(const float* in, std::complex<float>* out) {
   std::memcpy(input(), in, sizeof(float) * static_cast<std::size_t>(n_));
   forward();
   std::copy_n(output(), n_ / 2 + 1, out);
 }
-
-const char* fft_backend() { return "KissFFT"; }
-#endif
 
 namespace {
 // Σ v² over n values in 8 fixed interleaved partial sums (vectorisable, deterministic).
