@@ -17,8 +17,8 @@ PACKAGES=(
   libboost-dev libzmq3-dev cppzmq-dev
   # configuration, logging, command line, service
   nlohmann-json3-dev libspdlog-dev libcli11-dev libsystemd-dev
-  # tests and benchmarks
-  libgtest-dev libgmock-dev libbenchmark-dev
+  # tests and benchmarks; headless Chromium opens the HTML reports and the viewer in tests
+  libgtest-dev libgmock-dev libbenchmark-dev chromium
 )
 
 missing=()

@@ -7,6 +7,7 @@ add_library(behave_test_support STATIC support/wav.cpp support/lld_compare.cpp s
                                        support/synth_corpus.cpp)
 target_include_directories(behave_test_support PUBLIC support)
 target_compile_definitions(behave_test_support PUBLIC BEHAVE_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
+                                                      BEHAVE_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
                                                       BEHAVE_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
 target_link_libraries(behave_test_support PUBLIC behave_defaults behave::features PkgConfig::SNDFILE GTest::gtest)
 
@@ -34,13 +35,13 @@ behave_test(test_modules_unit
   LABELS "unit")
 
 behave_test(test_core_corpus
-  SOURCES unit/test_corpus.cpp unit/test_postprocess.cpp unit/test_formats.cpp
+  SOURCES unit/test_corpus.cpp unit/test_postprocess.cpp unit/test_formats.cpp unit/test_rules.cpp unit/test_metrics.cpp
   LIBS behave::core
   LABELS "unit")
 
 # Networks, bundles and training: the translation units that include LibTorch.
 behave_test(test_core_nn
-  SOURCES unit/test_nets.cpp unit/test_bundle.cpp unit/test_generate.cpp
+  SOURCES unit/test_nets.cpp unit/test_bundle.cpp unit/test_generate.cpp unit/test_fgd.cpp
   LIBS behave::core_nn ${TORCH_LIBRARIES}
   LABELS "unit")
 target_include_directories(test_core_nn PRIVATE ${CMAKE_SOURCE_DIR}/core/src)
@@ -54,7 +55,7 @@ target_include_directories(test_training PRIVATE ${CMAKE_SOURCE_DIR}/core/src)
 target_include_directories(test_training SYSTEM PRIVATE ${TORCH_INCLUDE_DIRS})
 
 behave_test(test_cli
-  SOURCES cli/test_cli_features.cpp cli/test_cli_train.cpp
+  SOURCES cli/test_cli_features.cpp cli/test_cli_train.cpp cli/test_cli_evaluate.cpp
   LIBS behave::features nlohmann_json::nlohmann_json
   LABELS "cli")
 add_dependencies(test_cli behave)

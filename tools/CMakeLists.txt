@@ -1,2 +1,2 @@
-add_executable(behave behave.cpp features_cmd.cpp train_cmd.cpp generate_cmd.cpp svg_plot.cpp)
+add_executable(behave behave.cpp features_cmd.cpp train_cmd.cpp generate_cmd.cpp rules_cmd.cpp evaluate_cmd.cpp eval_report.cpp svg_plot.cpp)
 target_link_libraries(behave PRIVATE behave::features behave::core behave::core_nn behave::config behave_version CLI11::CLI11)

@@ -7,7 +7,9 @@
 #include "behave/features/extractor.hpp"
 #include "behave/version.hpp"
 #include "features_cmd.hpp"
+#include "evaluate_cmd.hpp"
 #include "generate_cmd.hpp"
+#include "rules_cmd.hpp"
 #include "train_cmd.hpp"
 
 int main(int argc, char** argv) {
@@ -23,6 +25,8 @@ int main(int argc, char** argv) {
   behave::tools::add_features_command(app, exit_code);
   behave::tools::add_train_command(app, exit_code);
   behave::tools::add_generate_command(app, exit_code);
+  behave::tools::add_rules_command(app, exit_code);
+  behave::tools::add_evaluate_command(app, exit_code);
   behave::tools::add_model_command(app, exit_code);
   try {
     app.parse(argc, argv);

@@ -42,8 +42,8 @@ std::vector<double> ticks(double lo, double hi, int want = 5) {
 
 }  // namespace
 
-bool write_svg_plot(const std::string& path, const std::vector<Panel>& panels) {
-  const double W = 760, H = 300, ml = 70, mr = 180, mt = 30, mb = 45;
+std::string svg_plot(const std::vector<Panel>& panels, double W, double H) {
+  const double ml = 70, mr = 180, mt = 30, mb = 45;
   std::ostringstream s;
   s << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << W << "\" height=\"" << H * panels.size()
     << "\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n";
@@ -54,7 +54,16 @@ bool write_svg_plot(const std::string& path, const std::vector<Panel>& panels) {
     auto ty = [&](double v) { return pa.log_y ? std::log10(std::max(v, 1e-12)) : v; };
     for (const auto& se : pa.series)
       for (std::size_t i = 0; i < se.x.size(); ++i) {
-        if (!std::isfinite(se.y[i])) continue;
+        if (se.style == Series::Style::steps) {  // edges: x has one more value than y
+          if (i + 1 < se.x.size()) {
+            y0 = std::min(y0, ty(se.y[i]));
+            y1 = std::max(y1, ty(se.y[i]));
+          }
+          x0 = std::min(x0, se.x[i]);
+          x1 = std::max(x1, se.x[i]);
+          continue;
+        }
+        if (i >= se.y.size() || !std::isfinite(se.y[i]) || !std::isfinite(se.x[i])) continue;
         x0 = std::min(x0, se.x[i]);
         x1 = std::max(x1, se.x[i]);
         y0 = std::min(y0, ty(se.y[i]));
@@ -99,13 +108,27 @@ bool write_svg_plot(const std::string& path, const std::vector<Panel>& panels) {
       << "</text>\n";
     for (std::size_t k = 0; k < pa.series.size(); ++k) {
       const Series& se = pa.series[k];
-      s << "<polyline fill=\"none\" stroke=\"" << se.colour << "\" stroke-width=\"2\""
-        << (se.dashed ? " stroke-dasharray=\"6,4\"" : "") << " points=\"";
-      for (std::size_t i = 0; i < se.x.size(); ++i)
-        if (std::isfinite(se.y[i])) s << X(se.x[i]) << "," << Y(se.y[i]) << " ";
-      s << "\"/>\n";
-      if (se.x.size() == 1)
-        s << "<circle cx=\"" << X(se.x[0]) << "\" cy=\"" << Y(se.y[0]) << "\" r=\"3\" fill=\"" << se.colour << "\"/>\n";
+      const std::string op = se.opacity < 1.0 ? " opacity=\"" + num(se.opacity) + "\"" : "";
+      if (se.style == Series::Style::points) {
+        s << "<g fill=\"" << se.colour << "\"" << op << ">";
+        for (std::size_t i = 0; i < se.x.size() && i < se.y.size(); ++i)
+          if (std::isfinite(se.x[i]) && std::isfinite(se.y[i]))
+            s << "<circle cx=\"" << num(X(se.x[i])) << "\" cy=\"" << num(Y(se.y[i])) << "\" r=\"1.8\"/>";
+        s << "</g>\n";
+      } else {
+        s << "<polyline fill=\"none\" stroke=\"" << se.colour << "\" stroke-width=\"2\"" << op
+          << (se.dashed ? " stroke-dasharray=\"6,4\"" : "") << " points=\"";
+        if (se.style == Series::Style::steps) {
+          for (std::size_t i = 0; i + 1 < se.x.size() && i < se.y.size(); ++i)
+            s << X(se.x[i]) << "," << Y(se.y[i]) << " " << X(se.x[i + 1]) << "," << Y(se.y[i]) << " ";
+        } else {
+          for (std::size_t i = 0; i < se.x.size(); ++i)
+            if (std::isfinite(se.y[i])) s << X(se.x[i]) << "," << Y(se.y[i]) << " ";
+        }
+        s << "\"/>\n";
+        if (se.x.size() == 1)
+          s << "<circle cx=\"" << X(se.x[0]) << "\" cy=\"" << Y(se.y[0]) << "\" r=\"3\" fill=\"" << se.colour << "\"/>\n";
+      }
       const double ly = oy + mt + 12 + 18.0 * k;
       s << "<line x1=\"" << ml + pw + 12 << "\" x2=\"" << ml + pw + 36 << "\" y1=\"" << ly << "\" y2=\"" << ly << "\" stroke=\""
         << se.colour << "\" stroke-width=\"2\"" << (se.dashed ? " stroke-dasharray=\"6,4\"" : "") << "/><text x=\""
@@ -113,8 +136,12 @@ bool write_svg_plot(const std::string& path, const std::vector<Panel>& panels) {
     }
   }
   s << "</svg>\n";
+  return s.str();
+}
+
+bool write_svg_plot(const std::string& path, const std::vector<Panel>& panels, double width, double panel_height) {
   std::ofstream f(path);
-  f << s.str();
+  f << svg_plot(panels, width, panel_height);
   return static_cast<bool>(f);
 }
 

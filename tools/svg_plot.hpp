@@ -1,5 +1,5 @@
-// Small SVG line plots (loss curves), written by hand: no plotting library needed for axes,
-// ticks, a legend and a few polylines.
+// Small SVG plots (loss curves, evaluation reports), written by hand: no plotting library needed
+// for axes, ticks, a legend, polylines, scatter points and histogram steps.
 #pragma once
 
 #include <string>
@@ -12,6 +12,8 @@ struct Series {
   std::string colour;  // CSS colour
   std::vector<double> x, y;
   bool dashed = false;
+  enum class Style { line, points, steps } style = Style::line;  // steps: x are bin edges (size y + 1)
+  double opacity = 1.0;
 };
 
 struct Panel {
@@ -20,7 +22,10 @@ struct Panel {
   bool log_y = false;
 };
 
-// Panels stacked vertically in one SVG file. Returns false if the file cannot be written.
-bool write_svg_plot(const std::string& path, const std::vector<Panel>& panels);
+// Panels stacked vertically in one SVG document of the given size per panel.
+std::string svg_plot(const std::vector<Panel>& panels, double width = 760, double panel_height = 300);
+// The same written to a file. Returns false if the file cannot be written.
+bool write_svg_plot(const std::string& path, const std::vector<Panel>& panels, double width = 760,
+                    double panel_height = 300);
 
 }  // namespace behave::tools

@@ -297,6 +297,7 @@ CsvData read_openface_csv(const std::string& path, const std::string& label, con
 
   std::vector<CsvRow> rows;
   std::set<std::int64_t> faces;
+  bool centre_times = false;
   while (in.next(line)) {
     if (trim(line).empty()) continue;
     split_fields(line, fields);
@@ -310,17 +311,31 @@ CsvData read_openface_csv(const std::string& path, const std::string& label, con
       throw CorpusError(label + ":" + std::to_string(r.line) + ": timestamp " + std::string(cell(kTs)) +
                         " is not a time in seconds within the recording (expected 0 to 1e8)");
     r.t = t;
-    r.k = std::llround(kFps * t);
+    // behave's own writers (protocols.md §5) stamp frames with their centre time (k + 0.5)/30;
+    // OpenFace stamps k/30. The first row tells which (an OpenFace file cannot start half a
+    // frame off the grid), and every row then follows that convention.
+    if (rows.empty()) {
+      const double frac = kFps * t - std::floor(kFps * t);
+      centre_times = std::abs(frac - 0.5) / kFps <= opt.max_timestamp_offset_s;
+    }
+    const double t_grid = centre_times ? t - 0.5 / kFps : t;
+    r.k = std::llround(kFps * t_grid);
     if (r.k < 0)
       throw CorpusError(label + ":" + std::to_string(r.line) + ": timestamp " + std::string(cell(kTs)) +
                         " is before the start of the recording");
-    const double off = std::abs(t - static_cast<double>(r.k) / kFps);
-    if (off > opt.max_timestamp_offset_s)
+    const double off = std::abs(t_grid - static_cast<double>(r.k) / kFps);
+    if (off > opt.max_timestamp_offset_s) {
+      // The step from the previous row tells the file's own rate (25 fps steps 0.040 s).
+      std::string rate;
+      if (!rows.empty() && t > rows.back().t)
+        rate = "; the rows step " + fixed(t - rows.back().t, 4) + " s, i.e. " + fixed(1.0 / (t - rows.back().t), 2) +
+               " fps";
       throw CorpusError(label + ":" + std::to_string(r.line) + ": timestamp " + std::string(cell(kTs)) +
                         " is off the 30 fps grid (nearest frame " + std::to_string(r.k) + " at " +
                         fixed(static_cast<double>(r.k) / kFps, 4) + " s is " + fixed(off * 1000.0, 1) +
-                        " ms away, tolerance " + fixed(opt.max_timestamp_offset_s * 1000.0, 1) +
-                        " ms); convert the video to 30 fps before running OpenFace");
+                        " ms away, tolerance " + fixed(opt.max_timestamp_offset_s * 1000.0, 1) + " ms" + rate +
+                        "); convert the video to 30 fps before running OpenFace");
+    }
     if (col[kFace] >= 0) {
       const double f = number(kFace);
       if (!(f >= 0.0 && f <= 1.0e6) || f != std::floor(f))
@@ -965,6 +980,39 @@ std::string Corpus::summary() const {
   s << "\nwindows: " << train.size() << " training, " << val.size() << " validation kept; " << windows_dropped
     << " dropped";
   return s.str();
+}
+
+BehaviourTrack read_behaviour_csv(const std::string& path, const CorpusOptions& options) {
+  validate(options);
+  BehaviourTrack tr;
+  tr.name = fs::path(path).stem().string();
+  const CsvData csv = read_openface_csv(path, path, options, tr.warnings);
+  const auto n = static_cast<std::size_t>(csv.k_last) + 1;
+  tr.csv_s = csv.t_last + 1.0 / kFps;
+  tr.y.assign(n, {});
+  tr.valid.assign(n, 0);
+  std::vector<std::uint8_t> has_row(n, 0);
+  for (const CsvRow& r : csv.rows) {
+    const auto k = static_cast<std::size_t>(r.k);
+    has_row[k] = 1;
+    bool ok = false;
+    const InvalidReason why = check_row(r, options, ok);
+    if (!ok) {
+      ++tr.invalid[static_cast<std::size_t>(why)];
+      if (why == InvalidReason::non_finite && tr.first_non_finite.empty()) {
+        std::string col = !std::isfinite(r.success) ? "success" : !std::isfinite(r.confidence) ? "confidence" : "";
+        for (std::size_t c = 0; c < kNumOutputs && col.empty(); ++c)
+          if (!std::isfinite(r.y[c])) col = std::string(output_channels()[c].name);
+        tr.first_non_finite = path + ":" + std::to_string(r.line) + ": column " + col;
+      }
+      continue;
+    }
+    tr.valid[k] = 1;
+    for (std::size_t c = 0; c < kNumOutputs; ++c) tr.y[k][c] = static_cast<float>(r.y[c]);
+  }
+  for (std::size_t k = 0; k < n; ++k)
+    if (!has_row[k]) ++tr.invalid[static_cast<std::size_t>(InvalidReason::missing_row)];
+  return tr;
 }
 
 Corpus load_corpus(const std::string& dir, const CorpusOptions& options, const CorpusProgress& progress) {

@@ -14,7 +14,10 @@ extern char** environ;
 
 namespace behave::test {
 
-std::string bin_path(const std::string& program) { return std::string(BEHAVE_BIN_DIR) + "/" + program; }
+// A name with a slash is a path (e.g. /usr/bin/chromium); otherwise a program of the build.
+std::string bin_path(const std::string& program) {
+  return program.find('/') != std::string::npos ? program : std::string(BEHAVE_BIN_DIR) + "/" + program;
+}
 
 RunResult run_program(const std::string& program, const std::vector<std::string>& args, double timeout_s) {
   int out_pipe[2], err_pipe[2];

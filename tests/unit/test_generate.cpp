@@ -9,6 +9,7 @@
 
 #include "behave/core/generate.hpp"
 #include "behave/core/model.hpp"
+#include "behave/core/stream_generator.hpp"
 #include "bundle_io.hpp"
 #include "nets.hpp"
 #include "wav.hpp"
@@ -116,4 +117,69 @@ TEST(Generate, OutputsStayInTheTrainingRangeAndOptionsAreChecked) {
   const auto a = generate_sequence(model(), feats, s), b = generate_sequence(model(), feats, s);
   EXPECT_EQ(a, b);
   EXPECT_NE(a, out);
+}
+
+// model.md §10 invariant: streaming in chunks of random size gives, for every frame, the
+// offline path's value (same bundle, hop, L, weights, padding): within 1e-4 normalised; here
+// compared raw on outputs whose ranges are at most 3.7 wide, so 1e-4 × 3.7.
+TEST(StreamGenerator, StreamingInRandomChunksEqualsTheOfflinePath) {
+  struct Case {
+    int n, L;
+    StitchOptions::Weights w;
+  };
+  for (const Case c : {Case{301, 0, StitchOptions::Weights::uniform}, Case{250, 111, StitchOptions::Weights::hann},
+                       Case{95, 20, StitchOptions::Weights::uniform}, Case{9, 0, StitchOptions::Weights::uniform}}) {
+    const auto feats = random_features(c.n, 40 + c.n);
+    StitchOptions o;
+    o.lookahead_frames = c.L;
+    o.weights = c.w;
+    const auto offline = generate_sequence(model(), feats, o);
+    StreamGenerator sg(model(), o);
+    std::mt19937 gen(c.n);
+    std::vector<std::pair<std::uint64_t, BehaviourVec>> out;
+    std::vector<float> x, y(28 * 120);
+    std::uint64_t j = 0;
+    auto drain = [&] {
+      // Several windows may be handed out before the predictions come back (a batch).
+      std::vector<std::pair<std::uint64_t, std::vector<float>>> batch;
+      while (sg.next_window(x, j)) batch.emplace_back(j, x);
+      for (auto& [jj, xx] : batch) {
+        model().run_normalised(xx.data(), 1, 120, y.data());
+        sg.accept(jj, y.data(), out);
+      }
+    };
+    std::size_t t = 0;
+    while (t < feats.size()) {
+      const std::size_t k = std::min<std::size_t>(feats.size() - t, 1 + gen() % 25);
+      for (std::size_t i = 0; i < k; ++i) sg.push(feats[t + i]);
+      t += k;
+      drain();
+      // Frames come out in order, never before their last window ran.
+      for (std::size_t i = 0; i < out.size(); ++i) ASSERT_EQ(out[i].first, i);
+    }
+    sg.finish();
+    drain();
+    ASSERT_TRUE(sg.done());
+    ASSERT_EQ(out.size(), offline.size()) << c.n;
+    for (std::size_t i = 0; i < out.size(); ++i)
+      for (int ch = 0; ch < 28; ++ch) ASSERT_NEAR(out[i].second[ch], offline[i][ch], 3.7e-4) << "frame " << i << " ch " << ch;
+  }
+}
+
+TEST(StreamGenerator, WithoutLookAheadEachWindowReleasesItsNewestHop) {
+  StitchOptions o;
+  StreamGenerator sg(model(), o);
+  const auto feats = random_features(40, 3);
+  std::vector<std::pair<std::uint64_t, BehaviourVec>> out;
+  std::vector<float> x, y(28 * 120, 0.5f);
+  std::uint64_t j = 0;
+  for (int t = 0; t < 8; ++t) sg.push(feats[std::size_t(t)]);
+  EXPECT_FALSE(sg.next_window(x, j)) << "window 0 needs frame 8";
+  sg.push(feats[8]);
+  ASSERT_TRUE(sg.next_window(x, j));
+  EXPECT_EQ(j, 0u);
+  EXPECT_EQ(x.size(), 27u * 120);
+  sg.accept(0, y.data(), out);
+  EXPECT_EQ(out.size(), 9u);
+  EXPECT_THROW(sg.accept(0, y.data(), out), std::logic_error);
 }

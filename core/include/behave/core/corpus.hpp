@@ -134,4 +134,20 @@ using CorpusProgress = std::function<void(int, int, const std::string&)>;
 //   a file that fails any check is recomputed and rewritten, with a warning.
 Corpus load_corpus(const std::string& dir, const CorpusOptions& options, const CorpusProgress& progress = {});
 
+// One OpenFace CSV on its own (no audio), placed on the 30 fps grid with the same parsing and
+// validity rules as the corpus (model.md §11): `behave evaluate` reads real and generated
+// behaviour with it. Frames 0 … k_last; grid frames without a row are invalid (missing_row).
+struct BehaviourTrack {
+  std::string name;                                 // file stem
+  double csv_s = 0.0;                               // last timestamp + 1/30 s
+  std::vector<std::array<float, kNumOutputsC>> y;   // raw values, 0 where invalid
+  std::vector<std::uint8_t> valid;
+  std::array<std::int64_t, static_cast<int>(InvalidReason::count)> invalid{};
+  std::string first_non_finite;  // "path:line: column C" of the first NaN/Inf cell, else empty
+  std::vector<std::string> warnings;
+};
+// Throws CorpusError naming the file, line and column of any structural problem (missing
+// columns, off-grid timestamps with the file's own rate, duplicate rows, …).
+BehaviourTrack read_behaviour_csv(const std::string& path, const CorpusOptions& options = {});
+
 }  // namespace behave::core
