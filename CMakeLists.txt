@@ -25,6 +25,7 @@ add_subdirectory(core)
 add_subdirectory(config)
 add_subdirectory(net)
 add_subdirectory(tools)
+add_subdirectory(daemon)
 
 if(BEHAVE_BUILD_TESTS)
   enable_testing()

@@ -11,6 +11,9 @@ endmacro()
 
 behave_require_pkg(SNDFILE sndfile libsndfile1-dev)
 behave_require_pkg(SOXR soxr libsoxr-dev)
+behave_require_pkg(PORTAUDIO portaudio-2.0 portaudio19-dev)
+behave_require_pkg(SYSTEMD libsystemd libsystemd-dev)
+behave_require_pkg(ZMQ libzmq libzmq3-dev)
 # The FFT: FFTW3 (GPL-2+, about 4x faster here) or KissFFT (BSD). See README "Licences".
 if(BEHAVE_FFT STREQUAL "fftw")
   behave_require_pkg(FFTW3F fftw3f libfftw3-dev)

@@ -3,7 +3,7 @@
 # and again in the ASan/UBSan build (preset asan).
 include(GoogleTest)
 
-add_library(behave_test_support STATIC support/wav.cpp support/lld_compare.cpp support/process.cpp
+add_library(behave_test_support STATIC support/wav.cpp support/lld_compare.cpp support/process.cpp support/daemon.cpp
                                        support/synth_corpus.cpp)
 target_include_directories(behave_test_support PUBLIC support)
 target_compile_definitions(behave_test_support PUBLIC BEHAVE_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
@@ -30,7 +30,7 @@ behave_test(test_features_golden
   LABELS "golden")
 
 behave_test(test_modules_unit
-  SOURCES unit/test_core_channels.cpp unit/test_config_reader.cpp unit/test_net_udp_audio.cpp
+  SOURCES unit/test_core_channels.cpp unit/test_config_reader.cpp unit/test_daemon_config.cpp unit/test_net_udp_audio.cpp
   LIBS behave::core behave::config behave::net
   LABELS "unit")
 
@@ -59,3 +59,11 @@ behave_test(test_cli
   LIBS behave::features nlohmann_json::nlohmann_json
   LABELS "cli")
 add_dependencies(test_cli behave)
+
+# The real behaved on loopback (WebSocket, UDP, ZeroMQ, signals).
+behave_test(test_e2e
+  SOURCES e2e/test_daemon.cpp net/ws_client.cpp
+  LIBS behave::net behave::core behave::features nlohmann_json::nlohmann_json PkgConfig::ZMQ Boost::boost
+  LABELS "e2e")
+target_include_directories(test_e2e PRIVATE net)
+add_dependencies(test_e2e behaved)

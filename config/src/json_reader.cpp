@@ -1,7 +1,14 @@
 #include "behave/config/json_reader.hpp"
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
+
+#include <algorithm>
+#include <cctype>
 #include <cmath>
+#include <cstring>
 #include <fstream>
+#include <limits>
 #include <sstream>
 
 namespace behave::config {
@@ -11,16 +18,125 @@ const nlohmann::json& empty_object() {
   static const nlohmann::json e = nlohmann::json::object();
   return e;
 }
-std::string show(const nlohmann::json& v) {
-  std::string s = v.dump();
-  if (s.size() > 60) s = s.substr(0, 57) + "...";
+
+std::string lower(std::string s) {
+  for (auto& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   return s;
+}
+
+// Optimal string alignment distance (Levenshtein plus adjacent transpositions).
+std::size_t edit_distance(const std::string& a, const std::string& b) {
+  const std::size_t n = a.size(), m = b.size();
+  std::vector<std::vector<std::size_t>> d(n + 1, std::vector<std::size_t>(m + 1, 0));
+  for (std::size_t i = 0; i <= n; ++i) d[i][0] = i;
+  for (std::size_t j = 0; j <= m; ++j) d[0][j] = j;
+  for (std::size_t i = 1; i <= n; ++i)
+    for (std::size_t j = 1; j <= m; ++j) {
+      const std::size_t cost = a[i - 1] == b[j - 1] ? 0 : 1;
+      d[i][j] = std::min({d[i - 1][j] + 1, d[i][j - 1] + 1, d[i - 1][j - 1] + cost});
+      if (i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1]) d[i][j] = std::min(d[i][j], d[i - 2][j - 2] + 1);
+    }
+  return d[n][m];
+}
+
+std::string did_you_mean(const std::string& word, const std::vector<std::string>& candidates) {
+  const std::string best = closest_match(word, candidates);
+  return best.empty() ? std::string() : "; did you mean \"" + best + "\"?";
+}
+
+// The JSON path of a key inside the object being parsed (for duplicate-key errors).
+struct PathFrame {
+  bool is_object = true;
+  std::set<std::string> keys;
+  std::string key;
+  std::size_t index = 0;
+};
+
+std::string join_path(const std::vector<PathFrame>& stack, std::size_t frames) {
+  std::string p;
+  for (std::size_t i = 0; i < frames; ++i) {
+    if (stack[i].is_object) p += (p.empty() ? "" : ".") + stack[i].key;
+    else p += "[" + std::to_string(stack[i].index) + "]";
+  }
+  return p;
+}
+
+bool all_digits(const std::string& s) {
+  return !s.empty() && std::all_of(s.begin(), s.end(), [](char c) { return c >= '0' && c <= '9'; });
+}
+
+std::string check_port(const std::string& p, bool allow_zero) {
+  const std::string range = allow_zero ? "0-65535" : "1-65535";
+  if (!all_digits(p)) return "the port \"" + p + "\" must be a decimal number " + range;
+  if (p.size() > 1 && p[0] == '0') return "the port \"" + p + "\" has a leading zero";
+  if (p.size() > 5 || std::stol(p) > 65535) return "the port " + p + " must be " + range;
+  if (!allow_zero && std::stol(p) == 0) return "the port must be 1-65535 (0, an ephemeral port, is not allowed here)";
+  return "";
+}
+
+bool valid_ipv6(const std::string& s) {
+  in6_addr a{};
+  return inet_pton(AF_INET6, s.c_str(), &a) == 1;
 }
 }  // namespace
 
+std::string show_json(const nlohmann::json& v) {
+  std::string s = v.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+  if (s.size() > 60) {
+    std::size_t cut = 57;
+    while (cut > 0 && (static_cast<unsigned char>(s[cut]) & 0xC0) == 0x80) --cut;  // keep UTF-8 whole
+    s = s.substr(0, cut) + "...";
+  }
+  return s;
+}
+
+std::string closest_match(const std::string& word, const std::vector<std::string>& candidates) {
+  const std::string w = lower(word);
+  std::string best;
+  std::size_t best_d = std::numeric_limits<std::size_t>::max();
+  for (const auto& c : candidates) {
+    const std::string lc = lower(c);
+    std::size_t d = edit_distance(w, lc);
+    // A prefix of at least 3 characters ("max_client" for "max_clients") counts as close.
+    if (w.size() >= 3 && lc.size() >= 3 && (lc.rfind(w, 0) == 0 || w.rfind(lc, 0) == 0)) d = std::min<std::size_t>(d, 1);
+    if (d < best_d) { best_d = d; best = c; }
+  }
+  const std::size_t len = std::max<std::size_t>(w.size(), 1);
+  const std::size_t limit = len <= 4 ? 1 : len <= 8 ? 2 : 3;
+  return best_d <= limit && best_d < len ? best : std::string();
+}
+
 nlohmann::json parse_json(const std::string& text, const std::string& source) {
+  std::vector<PathFrame> stack;
+  const nlohmann::json::parser_callback_t cb = [&](int, nlohmann::json::parse_event_t ev, nlohmann::json& parsed) {
+    using E = nlohmann::json::parse_event_t;
+    switch (ev) {
+      case E::object_start: stack.push_back(PathFrame{true, {}, {}, 0}); break;
+      case E::array_start: stack.push_back(PathFrame{false, {}, {}, 0}); break;
+      case E::key: {
+        auto& top = stack.back();
+        const auto k = parsed.get<std::string>();
+        if (!top.keys.insert(k).second) {
+          std::string p = join_path(stack, stack.size() - 1);
+          throw ConfigError(source + ": " + (p.empty() ? k : p + "." + k) +
+                            ": duplicate key (each key may appear once in an object)");
+        }
+        top.key = k;
+        break;
+      }
+      case E::object_end:
+      case E::array_end:
+        stack.pop_back();
+        if (!stack.empty() && !stack.back().is_object) ++stack.back().index;
+        break;
+      case E::value:
+        if (!stack.empty() && !stack.back().is_object) ++stack.back().index;
+        break;
+    }
+    return true;
+  };
   try {
-    return nlohmann::json::parse(text);
+    return nlohmann::json::parse(text, cb);
   } catch (const nlohmann::json::parse_error& e) {
     // Turn the byte offset into a line and column.
     std::size_t line = 1, col = 1;
@@ -32,6 +148,12 @@ nlohmann::json parse_json(const std::string& text, const std::string& source) {
     const auto p = what.find("parse error");
     if (p != std::string::npos) what = what.substr(p);
     throw ConfigError(source + ":" + std::to_string(line) + ":" + std::to_string(col) + ": invalid JSON: " + what);
+  } catch (const nlohmann::json::exception& e) {
+    // e.g. out_of_range 406, "number overflow parsing '1e400'" (no position is reported).
+    std::string what = e.what();
+    const auto p = what.find("] ");
+    if (p != std::string::npos) what = what.substr(p + 2);
+    throw ConfigError(source + ": invalid JSON: " + what);
   }
 }
 
@@ -43,9 +165,95 @@ nlohmann::json parse_json_file(const std::string& path) {
   return parse_json(ss.str(), path);
 }
 
+// ---- Network addresses -------------------------------------------------------------------------
+
+std::string check_host(const std::string& h) {
+  if (h.empty()) return "the host is empty";
+  if (h.front() == '[') return "write an IPv6 address without brackets here";
+  if (h.find(':') != std::string::npos)
+    return valid_ipv6(h) ? "" : "\"" + h + "\" is not a valid IPv6 address";
+  const bool numeric = std::all_of(h.begin(), h.end(), [](char c) { return (c >= '0' && c <= '9') || c == '.'; });
+  if (numeric) {
+    in_addr a{};
+    return inet_pton(AF_INET, h.c_str(), &a) == 1 ? "" : "\"" + h + "\" is not a valid IPv4 address (a.b.c.d, each 0-255)";
+  }
+  if (h.size() > 253) return "the host name is longer than 253 characters";
+  std::size_t start = 0;
+  while (true) {
+    const std::size_t dot = h.find('.', start);
+    const std::string label = h.substr(start, dot == std::string::npos ? std::string::npos : dot - start);
+    if (label.empty() || label.size() > 63) return "\"" + h + "\" is not a valid host name (empty or over-long label)";
+    for (char c : label)
+      if (!std::isalnum(static_cast<unsigned char>(c)) && c != '-')
+        return "\"" + h + "\" is not a valid host name (letters, digits, '-' and '.' only)";
+    if (label.front() == '-' || label.back() == '-') return "\"" + h + "\" is not a valid host name (a label starts or ends with '-')";
+    if (dot == std::string::npos) break;
+    start = dot + 1;
+  }
+  return "";
+}
+
+std::string check_host_port(const std::string& t, bool allow_port_zero) {
+  const std::string form = "expected host:port, e.g. 127.0.0.1:8766, [::1]:8766 or localhost:8766";
+  if (t.empty()) return "empty; " + form;
+  std::string host, port;
+  if (t.front() == '[') {
+    const auto close = t.find(']');
+    if (close == std::string::npos) return "unclosed '['; " + form;
+    host = t.substr(1, close - 1);
+    if (!valid_ipv6(host)) return "\"" + host + "\" is not a valid IPv6 address";
+    if (close + 1 >= t.size() || t[close + 1] != ':') return "no port after ']'; " + form;
+    port = t.substr(close + 2);
+  } else {
+    const auto colon = t.find(':');
+    if (colon == std::string::npos) return "no port; " + form;
+    if (t.find(':', colon + 1) != std::string::npos) return "an IPv6 address needs brackets, e.g. [::1]:8766";
+    host = t.substr(0, colon);
+    port = t.substr(colon + 1);
+    const std::string h = check_host(host);
+    if (!h.empty()) return h;
+  }
+  return check_port(port, allow_port_zero);
+}
+
+std::string check_zmq_tcp_endpoint(const std::string& t) {
+  const std::string scheme = "tcp://";
+  if (t.rfind(scheme, 0) != 0) return "must start with tcp:// (e.g. tcp://127.0.0.1:5000, or tcp://*:5000 for all interfaces)";
+  const std::string rest = t.substr(scheme.size());
+  if (rest.rfind("*:", 0) == 0) return check_port(rest.substr(2), false);
+  return check_host_port(rest, false);
+}
+
+HostPort split_host_port(const std::string& t) {
+  const std::string why = check_host_port(t, true);
+  if (!why.empty()) throw ConfigError("\"" + t + "\": " + why);
+  HostPort hp;
+  const auto colon = t.rfind(':');
+  hp.host = t.substr(0, colon);
+  if (!hp.host.empty() && hp.host.front() == '[') hp.host = hp.host.substr(1, hp.host.size() - 2);
+  hp.port = std::stoi(t.substr(colon + 1));
+  return hp;
+}
+
+bool is_loopback_host(const std::string& host_in) {
+  std::string h = host_in;
+  if (h.size() >= 2 && h.front() == '[' && h.back() == ']') h = h.substr(1, h.size() - 2);
+  if (lower(h) == "localhost") return true;
+  in_addr a4{};
+  if (inet_pton(AF_INET, h.c_str(), &a4) == 1) return (ntohl(a4.s_addr) >> 24) == 127;
+  in6_addr a6{};
+  if (inet_pton(AF_INET6, h.c_str(), &a6) == 1) {
+    if (IN6_IS_ADDR_LOOPBACK(&a6)) return true;
+    if (IN6_IS_ADDR_V4MAPPED(&a6)) return a6.s6_addr[12] == 127;
+  }
+  return false;
+}
+
+// ---- ObjectReader --------------------------------------------------------------------------------
+
 ObjectReader::ObjectReader(const nlohmann::json& obj, std::string path) : obj_(obj), path_(std::move(path)) {
   if (!obj_.is_object())
-    throw ConfigError((path_.empty() ? std::string("(root)") : path_) + " = " + show(obj_) + ": must be an object");
+    throw ConfigError((path_.empty() ? std::string("(root)") : path_) + " = " + show_json(obj_) + ": must be an object");
 }
 
 std::string ObjectReader::path_of(const std::string& key) const { return path_.empty() ? key : path_ + "." + key; }
@@ -58,10 +266,12 @@ const nlohmann::json* ObjectReader::find(const std::string& key) {
   return it == obj_.end() ? nullptr : &*it;
 }
 
+const nlohmann::json* ObjectReader::get(const std::string& key) { return find(key); }
+
 void ObjectReader::read(const std::string& key, bool& out) {
   const auto* v = find(key);
   if (!v) return;
-  if (!v->is_boolean()) throw ConfigError(path_of(key) + " = " + show(*v) + ": must be true or false");
+  if (!v->is_boolean()) throw ConfigError(path_of(key) + " = " + show_json(*v) + ": must be true or false");
   out = v->get<bool>();
 }
 
@@ -69,8 +279,11 @@ void ObjectReader::read(const std::string& key, std::int64_t& out, std::int64_t 
   const auto* v = find(key);
   if (!v) return;
   if (!v->is_number_integer())
-    throw ConfigError(path_of(key) + " = " + show(*v) + ": must be an integer " + std::to_string(min) + "-" +
+    throw ConfigError(path_of(key) + " = " + show_json(*v) + ": must be an integer " + std::to_string(min) + "-" +
                       std::to_string(max));
+  // Integers above INT64_MAX arrive as unsigned; they are out of every range.
+  if (v->is_number_unsigned() && v->get<std::uint64_t>() > static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max()))
+    throw ConfigError(path_of(key) + " = " + show_json(*v) + ": must be " + std::to_string(min) + "-" + std::to_string(max));
   const auto x = v->get<std::int64_t>();
   if (x < min || x > max)
     throw ConfigError(path_of(key) + " = " + std::to_string(x) + ": must be " + std::to_string(min) + "-" +
@@ -89,18 +302,32 @@ void ObjectReader::read(const std::string& key, double& out, double min, double 
   if (!v) return;
   std::ostringstream range;
   range << min << " to " << max;
-  if (!v->is_number()) throw ConfigError(path_of(key) + " = " + show(*v) + ": must be a number " + range.str());
+  if (!v->is_number()) throw ConfigError(path_of(key) + " = " + show_json(*v) + ": must be a number " + range.str());
   const double x = v->get<double>();
   if (!std::isfinite(x) || x < min || x > max)
-    throw ConfigError(path_of(key) + " = " + show(*v) + ": must be " + range.str());
+    throw ConfigError(path_of(key) + " = " + show_json(*v) + ": must be " + range.str());
   out = x;
 }
 
 void ObjectReader::read(const std::string& key, std::string& out) {
   const auto* v = find(key);
   if (!v) return;
-  if (!v->is_string()) throw ConfigError(path_of(key) + " = " + show(*v) + ": must be a string");
+  if (!v->is_string()) throw ConfigError(path_of(key) + " = " + show_json(*v) + ": must be a string");
   out = v->get<std::string>();
+}
+
+void ObjectReader::read_text(const std::string& key, std::string& out, std::size_t max_length, bool allow_empty) {
+  std::string s = out;
+  read(key, s);
+  if (!has(key)) return;
+  const std::string shown = show_json(nlohmann::json(s));
+  if (s.empty() && !allow_empty) throw ConfigError(path_of(key) + " = \"\": must not be empty");
+  if (s.size() > max_length)
+    throw ConfigError(path_of(key) + " = " + shown + ": must be at most " + std::to_string(max_length) + " bytes");
+  for (char c : s)
+    if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f)
+      throw ConfigError(path_of(key) + " = " + shown + ": must not contain control characters");
+  out = s;
 }
 
 void ObjectReader::read_enum(const std::string& key, std::string& out, const std::vector<std::string>& allowed) {
@@ -108,11 +335,84 @@ void ObjectReader::read_enum(const std::string& key, std::string& out, const std
   if (!v) return;
   std::string list;
   for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + ("\"" + a + "\"");
-  if (!v->is_string()) throw ConfigError(path_of(key) + " = " + show(*v) + ": must be one of " + list);
+  if (!v->is_string()) throw ConfigError(path_of(key) + " = " + show_json(*v) + ": must be one of " + list);
   const auto s = v->get<std::string>();
   for (const auto& a : allowed)
     if (a == s) { out = s; return; }
-  throw ConfigError(path_of(key) + " = " + show(*v) + ": must be one of " + list);
+  throw ConfigError(path_of(key) + " = " + show_json(*v) + ": must be one of " + list + did_you_mean(s, allowed));
+}
+
+void ObjectReader::read_string_array(const std::string& key, std::vector<std::string>& out, std::size_t max_items,
+                                     std::string (*check)(const std::string&)) {
+  const auto* v = find(key);
+  if (!v) return;
+  if (!v->is_array()) throw ConfigError(path_of(key) + " = " + show_json(*v) + ": must be an array of strings");
+  if (v->size() > max_items)
+    throw ConfigError(path_of(key) + " = " + show_json(*v) + ": must have at most " + std::to_string(max_items) + " items");
+  std::vector<std::string> r;
+  for (std::size_t i = 0; i < v->size(); ++i) {
+    const auto& e = (*v)[i];
+    const std::string p = path_of(key) + "[" + std::to_string(i) + "]";
+    if (!e.is_string()) throw ConfigError(p + " = " + show_json(e) + ": must be a string");
+    const auto s = e.get<std::string>();
+    if (check) {
+      const std::string why = check(s);
+      if (!why.empty()) throw ConfigError(p + " = " + show_json(e) + ": " + why);
+    }
+    if (std::find(r.begin(), r.end(), s) != r.end()) throw ConfigError(p + " = " + show_json(e) + ": listed twice");
+    r.push_back(s);
+  }
+  out = std::move(r);
+}
+
+void ObjectReader::read_number_array(const std::string& key, std::vector<double>& out, std::size_t n, double min,
+                                     double max) {
+  const auto* v = find(key);
+  if (!v) return;
+  std::ostringstream range;
+  range << min << " to " << max;
+  if (!v->is_array() || v->size() != n)
+    throw ConfigError(path_of(key) + " = " + show_json(*v) + ": must be an array of " + std::to_string(n) + " numbers " +
+                      range.str());
+  std::vector<double> r;
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto& e = (*v)[i];
+    const std::string p = path_of(key) + "[" + std::to_string(i) + "]";
+    if (!e.is_number()) throw ConfigError(p + " = " + show_json(e) + ": must be a number " + range.str());
+    const double x = e.get<double>();
+    if (!std::isfinite(x) || x < min || x > max) throw ConfigError(p + " = " + show_json(e) + ": must be " + range.str());
+    r.push_back(x);
+  }
+  out = std::move(r);
+}
+
+void ObjectReader::read_host_port(const std::string& key, std::string& out, bool allow_port_zero) {
+  std::string s = out;
+  read(key, s);
+  if (!has(key)) return;
+  const std::string why = check_host_port(s, allow_port_zero);
+  if (!why.empty()) throw ConfigError(path_of(key) + " = " + show_json(nlohmann::json(s)) + ": " + why);
+  out = s;
+}
+
+void ObjectReader::read_host(const std::string& key, std::string& out) {
+  std::string s = out;
+  read(key, s);
+  if (!has(key)) return;
+  const std::string why = check_host(s);
+  if (!why.empty())
+    throw ConfigError(path_of(key) + " = " + show_json(nlohmann::json(s)) + ": " + why +
+                      " (expected an IPv4 or IPv6 address or a host name, e.g. 127.0.0.1, ::1, 0.0.0.0)");
+  out = s;
+}
+
+void ObjectReader::read_zmq_tcp_endpoint(const std::string& key, std::string& out) {
+  std::string s = out;
+  read(key, s);
+  if (!has(key)) return;
+  const std::string why = check_zmq_tcp_endpoint(s);
+  if (!why.empty()) throw ConfigError(path_of(key) + " = " + show_json(nlohmann::json(s)) + ": " + why);
+  out = s;
 }
 
 ObjectReader ObjectReader::child(const std::string& key) {
@@ -125,7 +425,8 @@ void ObjectReader::finish() const {
     if (used_.count(it.key())) continue;
     std::string list;
     for (const auto& k : used_) list += (list.empty() ? "" : ", ") + k;
-    throw ConfigError(path_of(it.key()) + ": unknown key (allowed here: " + list + ")");
+    const std::vector<std::string> known(used_.begin(), used_.end());
+    throw ConfigError(path_of(it.key()) + ": unknown key" + did_you_mean(it.key(), known) + " (allowed here: " + list + ")");
   }
 }
 

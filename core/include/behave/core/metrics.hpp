@@ -104,7 +104,9 @@ ChannelValues channel_std(const std::vector<Sequence>& seqs);
 // A Gaussian KDE with isotropic bandwidth h fitted on `fit` scores each row x of `score`:
 //   log p(x) = logsumexp_i(−‖x − g_i‖² / (2h²)) − log n − (d/2)·log(2πh²),
 // the logsumexp taken around its largest term, so a point 40 h away from every fit row still
-// gets a finite value. Rows are pointers to d floats (raw or normalised). O(n·m·d).
+// gets a finite value (terms below e^-50 of the largest are dropped: under rounding for n <= 10^6).
+// Rows are pointers to d floats (raw or normalised). Exact, O(n·m·d), single-threaded: roughly
+// 3–8 s for 20k × 20k rows at d = 28 on the dev machine; subsample() bounds it.
 struct KdeScore {
   double mean;  // mean of log p over the score rows
   double std;   // population std of log p

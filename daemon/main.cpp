@@ -1,0 +1,363 @@
+// behaved: the real-time daemon. Loads the configuration and the model, starts the pipeline
+// workers, the HTTP/WebSocket server and the push outputs, opens the audio source (the
+// microphone if there is one, else the bundled sample speech looped), tells systemd it is ready,
+// and runs until SIGINT/SIGTERM (drain, exit 0); SIGHUP re-reads the configuration.
+#include <fcntl.h>
+#include <poll.h>
+#include <signal.h>
+#include <systemd/sd-daemon.h>
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+
+#include <cerrno>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <thread>
+
+#include <boost/asio/executor_work_guard.hpp>
+#include <boost/asio/io_context.hpp>
+#include <spdlog/sinks/stdout_sinks.h>
+#include <spdlog/sinks/systemd_sink.h>
+#include <spdlog/spdlog.h>
+
+#include "behave/config/daemon_config.hpp"
+#include "behave/core/model.hpp"
+#include "behave/features/audio.hpp"
+#include "behave/net/greta_zmq.hpp"
+#include "behave/net/http_server.hpp"
+#include "behave/net/udp_frames.hpp"
+#include "behave/net/udp_ingest.hpp"
+#include "behave/net/vmc.hpp"
+#include "behave/version.hpp"
+#include "outputs.hpp"
+#include "pipeline.hpp"
+#include "sources.hpp"
+
+namespace fs = std::filesystem;
+using namespace behave;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+spdlog::level::level_enum level_of(config::LogLevel l) {
+  switch (l) {
+    case config::LogLevel::trace: return spdlog::level::trace;
+    case config::LogLevel::debug: return spdlog::level::debug;
+    case config::LogLevel::info: return spdlog::level::info;
+    case config::LogLevel::warn: return spdlog::level::warn;
+    case config::LogLevel::error: return spdlog::level::err;
+  }
+  return spdlog::level::info;
+}
+
+void setup_logging(const config::LogConfig& c) {
+  std::shared_ptr<spdlog::logger> log;
+  if (c.target == config::LogTarget::journal) log = std::make_shared<spdlog::logger>("behaved", std::make_shared<spdlog::sinks::systemd_sink_mt>());
+  else log = std::make_shared<spdlog::logger>("behaved", std::make_shared<spdlog::sinks::stderr_sink_mt>());
+  log->set_level(level_of(c.level));
+  log->flush_on(spdlog::level::info);
+  spdlog::set_default_logger(log);
+}
+
+core::StitchOptions stitch_of(const config::DaemonConfig& c) {
+  core::StitchOptions s;
+  s.hop_frames = c.inference.hop_frames;
+  s.lookahead_frames = c.inference.lookahead_frames();
+  s.weights = c.inference.weights == config::StitchWeights::hann ? core::StitchOptions::Weights::hann
+                                                                 : core::StitchOptions::Weights::uniform;
+  s.inference.seed = c.inference.seed;
+  s.inference.stochastic = c.inference.stochastic == config::StochasticMode::dropout ? core::Stochastic::dropout
+                           : c.inference.stochastic == config::StochasticMode::noise ? core::Stochastic::noise
+                                                                                     : core::Stochastic::none;
+  return s;
+}
+
+core::CausalFilterSpec filter_of(const config::FilterConfig& f) {
+  core::CausalFilterSpec s;
+  s.kind = f.filter == config::FilterKind::one_euro    ? core::CausalFilterSpec::Kind::one_euro
+           : f.filter == config::FilterKind::butter2   ? core::CausalFilterSpec::Kind::butter2
+           : f.filter == config::FilterKind::sg_causal ? core::CausalFilterSpec::Kind::sg_causal
+                                                       : core::CausalFilterSpec::Kind::none;
+  s.cutoff_hz = f.cutoff_hz;
+  s.min_cutoff_hz = f.min_cutoff_hz;
+  s.beta = f.beta;
+  s.d_cutoff_hz = f.d_cutoff_hz;
+  s.window = f.window;
+  s.order = f.order;
+  s.delay_frames = f.delay_frames;
+  return s;
+}
+
+daemon::PipelineOptions pipeline_options(const config::DaemonConfig& c, const core::Model* model) {
+  daemon::PipelineOptions o;
+  o.model_name = "rules";
+  if (model) {
+    const auto& m = model->manifest();
+    o.model_name = !m.name.empty() ? m.name : "bundle@" + m.weights.sha256.substr(0, std::min<std::size_t>(8, m.weights.sha256.size()));
+  }
+  if (o.model_name.size() > 64) o.model_name.resize(64);
+  o.stitch = stitch_of(c);
+  o.smoothing = c.smoothing.mode == config::SmoothingMode::causal;
+  o.smooth.head = filter_of(c.smoothing.head);
+  o.smooth.gaze = filter_of(c.smoothing.gaze);
+  o.smooth.eyebrows = filter_of(c.smoothing.eyebrows);
+  o.smooth.mouth = filter_of(c.smoothing.mouth);
+  o.smooth.face = filter_of(c.smoothing.face);
+  core::BlinkRule& b = o.smooth.blink;
+  b.mode = c.smoothing.blink.threshold_mode == config::BlinkThresholdMode::absolute ? core::BlinkRule::Mode::absolute
+                                                                                     : core::BlinkRule::Mode::midrange;
+  b.threshold = c.smoothing.blink.threshold;
+  b.refractory_frames = c.smoothing.blink.refractory_frames;
+  b.peak = static_cast<float>(c.smoothing.blink.peak);
+  b.shoulder = static_cast<float>(c.smoothing.blink.shoulder);
+  if (!c.smoothing.blink.enabled) b.threshold = 1e9, b.mode = core::BlinkRule::Mode::absolute;
+  if (model) {
+    b.range_min = model->manifest().outputs[27].min;
+    b.range_max = model->manifest().outputs[27].max;
+  }
+  o.workers = c.inference.workers;
+  o.batch_max = c.inference.batch_max;
+  o.rules.seed = c.inference.seed ? c.inference.seed : 1;
+  o.daemon = std::string("behaved/") + kVersion;
+  return o;
+}
+
+// Signals: whichever thread the kernel delivers them to (libraries such as OpenBLAS start
+// threads before main()), the handler only writes the signal number to a pipe that the main
+// loop reads: async-signal-safe, and nothing is lost or run on a foreign thread.
+int g_signal_pipe[2] = {-1, -1};
+
+extern "C" void on_signal(int sig) {
+  const unsigned char b = static_cast<unsigned char>(sig);
+  const int saved = errno;
+  (void)!::write(g_signal_pipe[1], &b, 1);
+  errno = saved;
+}
+
+void install_signal_handlers() {
+  if (::pipe2(g_signal_pipe, O_CLOEXEC | O_NONBLOCK) != 0) throw std::runtime_error("pipe2 failed");
+  struct sigaction sa {};
+  sa.sa_handler = on_signal;
+  sigemptyset(&sa.sa_mask);
+  sa.sa_flags = SA_RESTART;
+  for (const int s : {SIGINT, SIGTERM, SIGHUP}) ::sigaction(s, &sa, nullptr);
+  ::signal(SIGPIPE, SIG_IGN);
+}
+
+// The next signal within timeout_ms, or 0.
+int next_signal(int timeout_ms) {
+  pollfd p{g_signal_pipe[0], POLLIN, 0};
+  if (::poll(&p, 1, timeout_ms) <= 0) return 0;
+  unsigned char b = 0;
+  return ::read(g_signal_pipe[0], &b, 1) == 1 ? b : 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"behaved: the behave daemon. Speech audio in (microphone, WebSocket, UDP or a file), facial action units, head "
+               "rotation and gaze out at 30 fps (WebSocket, UDP, Greta over ZeroMQ, VMC)."};
+  std::string config_path, check_path;
+  bool print_default = false, list_devices = false;
+  app.add_option("-c,--config", config_path, "Configuration file (JSON); without it every key has its default");
+  app.add_flag("--print-default-config", print_default, "Print the configuration with every key at its default, and exit");
+  app.add_option("--check-config", check_path, "Validate a configuration file, print what would listen where, and exit");
+  app.add_flag("--list-devices", list_devices, "List the audio input devices, and exit");
+  app.set_version_flag("-V,--version", std::string("behaved ") + kVersion + " (git " + kGitRevision + ")");
+  app.footer(
+      "Watch the frames: open http://127.0.0.1:8765/ (the live viewer) or connect a WebSocket client to "
+      "ws://127.0.0.1:8765/v1/frames.\nExit status: 0 after SIGINT/SIGTERM, 1 on a start-up error (configuration, model, "
+      "bind), 2 on a usage error.");
+  CLI11_PARSE(app, argc, argv);
+
+  if (print_default) {
+    std::fputs(config::default_config_text().c_str(), stdout);
+    return 0;
+  }
+  if (list_devices) {
+    const auto d = daemon::list_input_devices();
+    if (d.empty()) std::puts("no audio input device");
+    for (const auto& l : d) std::puts(l.c_str());
+    return 0;
+  }
+  if (!check_path.empty()) {
+    try {
+      const auto c = config::load_config(check_path);
+      std::printf("%s: valid\n%s", check_path.c_str(), config::describe_binds(c).c_str());
+      return 0;
+    } catch (const config::ConfigError& e) {
+      std::fprintf(stderr, "behaved: %s\n", e.what());
+      return 1;
+    }
+  }
+
+  config::DaemonConfig cfg;
+  try {
+    if (!config_path.empty()) cfg = config::load_config(config_path);
+  } catch (const config::ConfigError& e) {
+    std::fprintf(stderr, "behaved: %s\n", e.what());
+    return 1;
+  }
+  setup_logging(cfg.log);
+  install_signal_handlers();
+  const auto started = Clock::now();
+
+  // The model: loaded, validated and warmed up before anything listens.
+  std::unique_ptr<core::Model> model;
+  if (!cfg.uses_rules()) {
+    try {
+      std::vector<std::string> warnings;
+      model = std::make_unique<core::Model>(core::Model::load(cfg.model, &warnings));
+      for (const auto& w : warnings) spdlog::warn("model: {}", w);
+    } catch (const std::exception& e) {
+      spdlog::error("model {}: {}", cfg.model, e.what());
+      return 1;
+    }
+  }
+  daemon::Metrics metrics;
+  daemon::PipelineOptions popt = pipeline_options(cfg, model.get());
+  std::unique_ptr<daemon::Pipeline> pipeline;
+  try {
+    pipeline = std::make_unique<daemon::Pipeline>(model.get(), popt, metrics);
+  } catch (const std::exception& e) {
+    spdlog::error("pipeline: {}", e.what());
+    return 1;
+  }
+  if (model) {  // warm-up: one window through the network (first calls allocate and pack weights)
+    const int T = model->window_frames();
+    std::vector<float> x(static_cast<std::size_t>(T) * 27, 0.5f), y(static_cast<std::size_t>(T) * 28);
+    const auto t0 = Clock::now();
+    for (int i = 0; i < 3; ++i) model->run_normalised(x.data(), 1, T, y.data());
+    spdlog::info("model {} ({}) loaded and warmed up: {:.1f} ms per window", cfg.model, popt.model_name,
+                 std::chrono::duration<double, std::milli>(Clock::now() - t0).count() / 3);
+  } else {
+    spdlog::info("model: the rule-based visual-prosody teacher");
+  }
+  spdlog::info("latency: announced {:.3f} s (hop {} frames, look-ahead {} frames, features and smoother)", pipeline->latency_s(),
+               popt.stitch.hop_frames, popt.stitch.lookahead_frames);
+
+  // Outputs.
+  boost::asio::io_context io;
+  auto work = boost::asio::make_work_guard(io);
+  std::thread io_thread([&] { io.run(); });
+  daemon::Outputs outputs(cfg, *pipeline, metrics, io);
+  std::unique_ptr<net::HttpServer> server;
+  try {
+    outputs.start();
+    server = outputs.make_server(started);
+    server->start();
+  } catch (const std::exception& e) {
+    spdlog::error("{}", e.what());
+    outputs.stop();
+    work.reset();
+    io.stop();
+    io_thread.join();
+    return 1;
+  }
+  pipeline->start();
+  spdlog::info("listening: http://{}:{}/ (viewer), ws://{}:{}/v1/frames, /v1/ingest, /healthz, /metrics", cfg.http.bind,
+               server->port(), cfg.http.bind, server->port());
+
+  // The audio source.
+  std::unique_ptr<daemon::MicSource> mic;
+  std::unique_ptr<daemon::FileSource> file;
+  try {
+    const auto use_file = [&](const std::string& path, bool loop, bool paced) {
+      // The local voice is stream "mic" whatever plays it, so `auto` subscribers find it.
+      file = std::make_unique<daemon::FileSource>(*pipeline, path, paced, loop, "mic");
+      file->start();
+      spdlog::info("source: file {} ({}, {})", path, paced ? "paced in real time" : "unpaced", loop ? "looped" : "once");
+    };
+    switch (cfg.source.mode) {
+      case config::SourceMode::mic:
+        mic = std::make_unique<daemon::MicSource>(*pipeline, daemon::MicOptions{cfg.source.mic.device, cfg.source.mic.sample_rate,
+                                                                               cfg.source.mic.reopen_backoff_s,
+                                                                               cfg.source.mic.reopen_backoff_max_s},
+                                                  metrics);
+        mic->start();
+        break;
+      case config::SourceMode::file: use_file(cfg.source.file.path, cfg.source.file.loop, cfg.source.file.paced); break;
+      case config::SourceMode::automatic:
+        if (!cfg.source.file.path.empty()) {
+          use_file(cfg.source.file.path, cfg.source.file.loop, cfg.source.file.paced);
+        } else if (cfg.source.mic.enabled && daemon::microphone_available()) {
+          mic = std::make_unique<daemon::MicSource>(*pipeline, daemon::MicOptions{cfg.source.mic.device, cfg.source.mic.sample_rate,
+                                                                                 cfg.source.mic.reopen_backoff_s,
+                                                                                 cfg.source.mic.reopen_backoff_max_s},
+                                                    metrics);
+          mic->start();
+        } else if (!cfg.source.fallback_file.empty()) {
+          spdlog::info("no microphone: playing the sample speech instead");
+          use_file(cfg.source.fallback_file, true, true);
+        }
+        break;
+      case config::SourceMode::none: spdlog::info("source: none (network ingest only)"); break;
+    }
+  } catch (const std::exception& e) {
+    spdlog::error("source: {}", e.what());
+    server->stop();
+    pipeline->stop();
+    outputs.stop();
+    work.reset();
+    io.stop();
+    io_thread.join();
+    return 1;
+  }
+
+  sd_notify(0, "READY=1");
+  spdlog::info("ready ({:.2f} s after start)", std::chrono::duration<double>(Clock::now() - started).count());
+  std::fprintf(stderr, "behaved: watch the frames at http://%s:%u/ or ws://%s:%u/v1/frames\n", cfg.http.bind.c_str(),
+               server->port(), cfg.http.bind.c_str(), server->port());
+
+  // Main loop: signals, the watchdog, the end of an unlooped file.
+  std::uint64_t watchdog_us = 0;
+  const bool watchdog = sd_watchdog_enabled(0, &watchdog_us) > 0;
+  for (;;) {
+    const int sig = next_signal(200);
+    if (watchdog) sd_notify(0, "WATCHDOG=1");
+    metrics.set("behave_streams", "", static_cast<double>(pipeline->active_streams()), "Open streams");
+    if (sig == SIGINT || sig == SIGTERM) {
+      spdlog::info("{}: draining", sig == SIGINT ? "SIGINT" : "SIGTERM");
+      break;
+    }
+    if (sig == SIGHUP) {
+      if (config_path.empty()) {
+        spdlog::info("SIGHUP: no configuration file to reload");
+        continue;
+      }
+      try {
+        const auto next = config::load_config(config_path);
+        // Applied live: the log level. The rest needs a restart (logged, never half-applied).
+        spdlog::default_logger()->set_level(level_of(next.log.level));
+        if (!(config::to_json(next) == config::to_json(cfg)))
+          spdlog::warn("SIGHUP: {} is valid; log.level applied, other changes take effect at the next start", config_path);
+        else
+          spdlog::info("SIGHUP: {} reloaded, unchanged", config_path);
+        cfg.log = next.log;
+      } catch (const config::ConfigError& e) {
+        spdlog::error("SIGHUP: {} rejected, the running configuration stays: {}", config_path, e.what());
+        metrics.add("behave_config_reload_errors_total", "", 1, "Rejected configuration reloads");
+      }
+    }
+  }
+  sd_notify(0, "STOPPING=1");
+  if (mic) mic->stop();
+  if (file) file->stop();
+  outputs.stop_ingest();
+  pipeline->stop();  // every stream ends with its frames and `end`
+  server->stop();
+  outputs.stop();
+  work.reset();
+  io.stop();
+  io_thread.join();
+  spdlog::info("stopped");
+  return 0;
+}

@@ -1,0 +1,302 @@
+#include "outputs.hpp"
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+#include <spdlog/spdlog.h>
+
+#include "behave/core/formats.hpp"
+
+namespace behave::daemon {
+
+namespace fs = std::filesystem;
+
+struct Outputs::CsvFiles {
+  std::ofstream openface;
+  std::string greta_path;
+  std::vector<core::BehaviourFrame> frames;  // for the 25 fps Greta file, written at the end
+};
+
+Outputs::Outputs(const config::DaemonConfig& cfg, Pipeline& pipeline, Metrics& metrics, boost::asio::io_context& io)
+    : cfg_(cfg), pipeline_(pipeline), metrics_(metrics), io_(io) {}
+
+Outputs::~Outputs() { stop(); }
+
+void Outputs::start() {
+  auto log = spdlog::default_logger();
+  if (cfg_.udp_out.enabled) {
+    net::UdpFrameSinkConfig u;
+    u.targets = cfg_.udp_out.targets;
+    udp_out_ = std::make_unique<net::UdpFrameSink>(io_, u, log);
+    spdlog::info("udp_out: frames to {} target(s)", u.targets.size());
+  }
+  if (cfg_.greta.zmq.enabled) {
+    net::GretaZmqConfig z;
+    z.endpoint = cfg_.greta.zmq.endpoint;
+    z.header_interval_s = cfg_.greta.zmq.header_interval_s;
+    z.au_c = cfg_.greta.zmq.au_c == config::AuCMode::threshold ? net::GretaAuC::threshold : net::GretaAuC::ones;
+    z.invert_gaze_y = cfg_.greta.zmq.invert_gaze_y;
+    try {
+      zmq_ = std::make_unique<net::GretaZmqPublisher>(z, log);
+      spdlog::info("greta.zmq: PUB on {}", z.endpoint);
+    } catch (const std::exception& e) {
+      throw std::runtime_error(std::string("greta.zmq: ") + e.what());
+    }
+  }
+  if (cfg_.vmc.enabled) {
+    net::VmcConfig v;
+    v.target = cfg_.vmc.target;
+    v.bundle = cfg_.vmc.bundle;
+    v.max_datagram = static_cast<std::size_t>(cfg_.vmc.max_datagram);
+    v.eyes = cfg_.vmc.eyes == config::VmcEyes::both          ? net::VmcEyes::both
+             : cfg_.vmc.eyes == config::VmcEyes::blendshapes ? net::VmcEyes::blendshapes
+                                                             : net::VmcEyes::bones;
+    v.blendshape_set = cfg_.vmc.blendshape_set == config::BlendshapeSet::vrm0 ? net::VmcBlendshapeSet::vrm0
+                                                                             : net::VmcBlendshapeSet::arkit;
+    for (const auto& [au, targets] : cfg_.vmc.au_map)
+      for (const auto& t : targets) v.au_map.push_back({au.substr(0, 4), t.shape, t.gain});
+    for (int k = 0; k < 3; ++k) {
+      v.head_pos[k] = static_cast<float>(cfg_.vmc.bone_pos.head[k]);
+      v.left_eye_pos[k] = static_cast<float>(cfg_.vmc.bone_pos.left_eye[k]);
+      v.right_eye_pos[k] = static_cast<float>(cfg_.vmc.bone_pos.right_eye[k]);
+    }
+    vmc_ = std::make_unique<net::VmcSink>(v, log);
+    spdlog::info("vmc: OSC to {}", v.target);
+  }
+  if (cfg_.udp_in.enabled) {
+    net::UdpIngestConfig u;
+    u.bind = cfg_.udp_in.bind;
+    u.jitter_ms = cfg_.udp_in.jitter_ms;
+    u.max_gap_s = cfg_.udp_in.max_gap_s;
+    u.idle_s = cfg_.udp_in.idle_s;
+    u.max_streams = static_cast<std::size_t>(cfg_.udp_in.max_streams);
+    net::UdpIngestCallbacks cb;
+    cb.on_start = [this](const std::string& name, std::uint64_t, std::uint32_t rate) {
+      std::string err;
+      auto s = pipeline_.open(name, "udp", rate, true, err);
+      std::lock_guard<std::mutex> l(mu_);
+      if (s) udp_streams_[name] = s;
+      else spdlog::warn("udp_in: stream {}: {}", name, err);
+    };
+    cb.on_audio = [this](const std::string& name, const float* x, std::size_t n) {
+      Pipeline::StreamPtr s;
+      {
+        std::lock_guard<std::mutex> l(mu_);
+        const auto it = udp_streams_.find(name);
+        if (it != udp_streams_.end()) s = it->second;
+      }
+      if (s) pipeline_.push(*s, x, n);
+    };
+    cb.on_end = [this](const std::string& name, const std::string& reason) {
+      Pipeline::StreamPtr s;
+      {
+        std::lock_guard<std::mutex> l(mu_);
+        const auto it = udp_streams_.find(name);
+        if (it == udp_streams_.end()) return;
+        s = it->second;
+        udp_streams_.erase(it);
+      }
+      pipeline_.close(*s, reason);
+    };
+    udp_in_ = std::make_unique<net::UdpIngest>(io_, u, cb, log);
+    spdlog::info("udp_in: audio on {} (port {})", u.bind, udp_in_->port());
+  }
+  if (!cfg_.csv_out.dir.empty()) {
+    std::error_code ec;
+    fs::create_directories(cfg_.csv_out.dir, ec);
+    if (ec) throw std::runtime_error("csv_out.dir " + cfg_.csv_out.dir + ": " + ec.message());
+  }
+  pipeline_.add_sink(this);
+}
+
+std::unique_ptr<net::HttpServer> Outputs::make_server(std::chrono::steady_clock::time_point started) {
+  started_ = started;
+  net::HttpServerOptions o;
+  o.bind = cfg_.http.bind;
+  o.port = static_cast<std::uint16_t>(cfg_.http.port);
+  o.token = cfg_.http.resolved_token;
+  o.allowed_origins = cfg_.ws.allowed_origins;
+  o.max_clients = static_cast<std::size_t>(cfg_.ws.max_clients);
+  o.max_ingest = static_cast<std::size_t>(cfg_.ws.max_ingest);
+  o.max_message_bytes = static_cast<std::size_t>(cfg_.ws.max_message_bytes);
+  o.max_text_bytes = static_cast<std::size_t>(cfg_.ws.max_text_bytes);
+  o.ping_interval_s = cfg_.ws.ping_interval_s;
+  o.dead_after_s = cfg_.ws.dead_after_s;
+  o.ingest_idle_s = cfg_.ws.ingest_idle_s;
+  o.no_stream_close_s = cfg_.ws.no_stream_close_s;
+  o.send_queue = static_cast<std::size_t>(cfg_.ws.send_queue);
+  o.ingest_buffer_s = cfg_.ws.ingest_buffer_s;
+  o.web_root = cfg_.http.web_root;
+  if (!o.web_root.empty() && !fs::is_directory(o.web_root)) {
+    spdlog::warn("http.web_root {}: not a directory; the viewer is off", o.web_root);
+    o.web_root.clear();
+  }
+  o.io_threads = static_cast<unsigned>(cfg_.http.io_threads);
+  auto s = std::make_unique<net::HttpServer>(o, *this, spdlog::default_logger());
+  server_ = s.get();
+  return s;
+}
+
+void Outputs::stop_ingest() {
+  if (udp_in_) udp_in_->stop();
+}
+
+void Outputs::stop() {
+  if (udp_in_) udp_in_->stop();
+  if (udp_out_) udp_out_->stop();
+  if (zmq_) zmq_->stop();
+  if (vmc_) vmc_->stop();
+  std::lock_guard<std::mutex> l(mu_);
+  csv_.clear();
+}
+
+// ---- ServerHandler ---------------------------------------------------------------------------
+
+std::string Outputs::healthz(int& status) {
+  status = 200;
+  const double up = std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
+  return nlohmann::json{{"status", "ok"},
+                        {"uptime_s", std::round(up * 10) / 10},
+                        {"model", cfg_.uses_rules() ? "rules" : cfg_.model},
+                        {"streams", pipeline_.active_streams()}}
+      .dump();
+}
+
+std::string Outputs::metrics_text() {
+  if (zmq_) {
+    const auto c = zmq_->counters();
+    metrics_.set("behave_greta_zmq_messages", "kind=\"data\"", static_cast<double>(c.data), "Greta ZeroMQ messages sent");
+    metrics_.set("behave_greta_zmq_messages", "kind=\"neutral\"", static_cast<double>(c.neutral));
+    metrics_.set("behave_frames_dropped_total_greta", "", static_cast<double>(c.queue_dropped), "Frames the Greta queue dropped");
+  }
+  if (udp_in_) {
+    const auto st = udp_in_->stats();
+    for (std::size_t r = 0; r < st.packets.size(); ++r)
+      metrics_.set("behave_udp_ingest_packets_total", "result=\"" + std::string(net::result_name(static_cast<net::UdpIngestResult>(r))) + "\"",
+                   static_cast<double>(st.packets[r]), "UDP audio datagrams by result");
+  }
+  return metrics_.text();
+}
+
+std::string Outputs::inactive_hello(const std::string& id) {
+  StreamInfo s;
+  s.id = id;
+  s.source = id == "mic" ? "mic" : "ws";
+  return pipeline_.hello_json(s, false);
+}
+
+std::string Outputs::ingest_start(std::uint64_t session, const net::IngestStart& st, std::string& message) {
+  std::string err;
+  auto s = pipeline_.open(st.stream_id, "ws", st.sample_rate, true, err);
+  if (!s) {
+    message = "stream " + st.stream_id + " is already open";
+    return err;
+  }
+  std::lock_guard<std::mutex> l(mu_);
+  sessions_[session] = s;
+  return "";
+}
+
+double Outputs::ingest_audio(std::uint64_t session, const float* mono, std::size_t n) {
+  Pipeline::StreamPtr s;
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    const auto it = sessions_.find(session);
+    if (it == sessions_.end()) return 0;
+    s = it->second;
+  }
+  pipeline_.push(*s, mono, n);
+  return pipeline_.buffered_seconds(*s);
+}
+
+double Outputs::buffered_seconds(std::uint64_t session) {
+  std::lock_guard<std::mutex> l(mu_);
+  const auto it = sessions_.find(session);
+  return it == sessions_.end() ? 0.0 : pipeline_.buffered_seconds(*it->second);
+}
+
+void Outputs::ingest_stop(std::uint64_t session, const std::string& reason) {
+  Pipeline::StreamPtr s;
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    const auto it = sessions_.find(session);
+    if (it == sessions_.end()) return;
+    s = it->second;
+    sessions_.erase(it);
+  }
+  pipeline_.close(*s, reason);
+}
+
+// ---- Sink --------------------------------------------------------------------------------------
+
+bool Outputs::is_push_target(const std::string& id) {
+  std::lock_guard<std::mutex> l(mu_);
+  if (cfg_.outputs.source != "auto") return id == cfg_.outputs.source;
+  for (auto it = active_.rbegin(); it != active_.rend(); ++it)
+    if (it->second) return it->first == id;
+  return id == "mic";
+}
+
+void Outputs::hello(const StreamInfo& s, const std::string& json) {
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    active_.emplace_back(s.id, s.is_ingest);
+    if (!cfg_.csv_out.dir.empty() && (cfg_.csv_out.openface || cfg_.csv_out.greta25)) {
+      auto f = std::make_unique<CsvFiles>();
+      const std::string base = (fs::path(cfg_.csv_out.dir) / (s.id + "-" + std::to_string(s.epoch))).string();
+      if (cfg_.csv_out.openface) {
+        f->openface.open(base + ".openface.csv", std::ios::binary);
+        if (!f->openface) spdlog::warn("csv_out: {}.openface.csv: cannot write", base);
+        f->openface << core::openface_columns() << '\n';
+      }
+      if (cfg_.csv_out.greta25) f->greta_path = base + ".greta25.csv";
+      csv_[s.id] = std::move(f);
+    }
+  }
+  if (server_) server_->stream_hello(s.id, json, s.is_ingest);
+  if (udp_out_) udp_out_->hello(s.id, s.epoch, json);
+}
+
+void Outputs::write_csv_row(const StreamInfo& s, const core::BehaviourFrame& f) {
+  std::lock_guard<std::mutex> l(mu_);
+  const auto it = csv_.find(s.id);
+  if (it == csv_.end()) return;
+  if (it->second->openface.is_open()) {
+    std::ostringstream o;
+    core::write_openface_csv(o, {f});
+    const std::string text = o.str();
+    it->second->openface << text.substr(text.find('\n') + 1);  // the row without the header
+  }
+  if (!it->second->greta_path.empty()) it->second->frames.push_back(f);
+}
+
+void Outputs::frame(const StreamInfo& s, const core::BehaviourFrame& f, const std::shared_ptr<const std::string>& json) {
+  if (server_) server_->stream_frame(s.id, json);
+  if (!cfg_.csv_out.dir.empty()) write_csv_row(s, f);
+  if ((udp_out_ || zmq_ || vmc_) && is_push_target(s.id)) {
+    if (udp_out_) udp_out_->frame(s.id, s.epoch, f);
+    if (zmq_) zmq_->push(f);
+    if (vmc_) vmc_->push(f);
+  }
+}
+
+void Outputs::end(const StreamInfo& s, const std::string& json) {
+  if (server_) server_->stream_end(s.id, json);
+  if (udp_out_) udp_out_->end(s.id, s.epoch, json);
+  std::lock_guard<std::mutex> l(mu_);
+  std::erase_if(active_, [&](const auto& a) { return a.first == s.id; });
+  const auto it = csv_.find(s.id);
+  if (it != csv_.end()) {
+    if (!it->second->greta_path.empty()) {
+      std::ofstream g(it->second->greta_path, std::ios::binary);
+      core::write_greta_csv(g, it->second->frames);
+      if (!g) spdlog::warn("csv_out: {}: cannot write", it->second->greta_path);
+    }
+    csv_.erase(it);
+  }
+}
+
+}  // namespace behave::daemon

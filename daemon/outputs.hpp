@@ -1,0 +1,77 @@
+// Wiring between the pipeline and the network: the HTTP/WebSocket server's handler (health,
+// metrics, WebSocket ingest → pipeline streams), the UDP audio ingest, and the pipeline's sink
+// that fans frames out to WebSocket subscribers, UDP targets, Greta (ZeroMQ), VMC and the CSV
+// recorder. Push outputs (UDP, ZeroMQ, VMC) follow outputs.source: a stream id, or `auto` = the
+// most recently started active ingest stream, else `mic` (protocols.md §1.3).
+#pragma once
+
+#include <chrono>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include <boost/asio/io_context.hpp>
+
+#include "behave/config/daemon_config.hpp"
+#include "behave/net/greta_zmq.hpp"
+#include "behave/net/http_server.hpp"
+#include "behave/net/udp_frames.hpp"
+#include "behave/net/udp_ingest.hpp"
+#include "behave/net/vmc.hpp"
+#include "metrics.hpp"
+#include "pipeline.hpp"
+
+namespace behave::daemon {
+
+class Outputs : public net::ServerHandler, public Sink {
+ public:
+  Outputs(const config::DaemonConfig& cfg, Pipeline& pipeline, Metrics& metrics, boost::asio::io_context& io);
+  ~Outputs() override;
+
+  // Binds the push outputs and the UDP ingest that are enabled (throws std::runtime_error naming
+  // the interface when an enabled one cannot bind) and registers with the pipeline.
+  void start();
+  std::unique_ptr<net::HttpServer> make_server(std::chrono::steady_clock::time_point started);
+  void stop_ingest();  // UDP ingest: ends its streams
+  void stop();         // push outputs; writes the Greta 25 fps CSVs
+
+  // ServerHandler
+  std::string healthz(int& http_status) override;
+  std::string metrics_text() override;
+  std::string inactive_hello(const std::string& stream_id) override;
+  std::string ingest_start(std::uint64_t session, const net::IngestStart& s, std::string& message) override;
+  double ingest_audio(std::uint64_t session, const float* mono, std::size_t n) override;
+  double buffered_seconds(std::uint64_t session) override;
+  void ingest_stop(std::uint64_t session, const std::string& reason) override;
+
+  // Sink
+  void hello(const StreamInfo& s, const std::string& json) override;
+  void frame(const StreamInfo& s, const core::BehaviourFrame& f, const std::shared_ptr<const std::string>& json) override;
+  void end(const StreamInfo& s, const std::string& json) override;
+
+ private:
+  bool is_push_target(const std::string& id);
+  void write_csv_row(const StreamInfo& s, const core::BehaviourFrame& f);
+
+  config::DaemonConfig cfg_;
+  Pipeline& pipeline_;
+  Metrics& metrics_;
+  boost::asio::io_context& io_;
+  net::HttpServer* server_ = nullptr;
+  std::chrono::steady_clock::time_point started_;
+  std::unique_ptr<net::UdpFrameSink> udp_out_;
+  std::unique_ptr<net::GretaZmqPublisher> zmq_;
+  std::unique_ptr<net::VmcSink> vmc_;
+  std::unique_ptr<net::UdpIngest> udp_in_;
+
+  std::mutex mu_;
+  std::map<std::uint64_t, Pipeline::StreamPtr> sessions_;      // WebSocket ingest
+  std::map<std::string, Pipeline::StreamPtr> udp_streams_;     // UDP ingest by name
+  std::vector<std::pair<std::string, bool>> active_;           // open streams in start order (id, is_ingest)
+  struct CsvFiles;
+  std::map<std::string, std::unique_ptr<CsvFiles>> csv_;        // by stream id
+};
+
+}  // namespace behave::daemon

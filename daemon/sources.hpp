@@ -1,0 +1,90 @@
+// Audio sources of the daemon: a WAV (any libsndfile format) played into a stream in real time
+// (paced, optionally looped) or as fast as the pipeline takes it (unpaced, for tests), and the
+// microphone through PortAudio, whose callback only copies into a preallocated lock-free ring.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "pipeline.hpp"
+
+namespace behave::daemon {
+
+class FileSource {
+ public:
+  // Reads the whole file (16 kHz mono after load_audio); throws features::AudioError.
+  FileSource(Pipeline& p, const std::string& path, bool paced, bool loop, const std::string& stream_id = "file");
+  ~FileSource();
+  void start();
+  void stop();  // ends the stream ("stop") if still open
+  bool finished() const { return finished_; }
+
+ private:
+  void run();
+  Pipeline& p_;
+  std::string path_, id_;
+  bool paced_, loop_;
+  std::vector<float> audio_;
+  std::thread th_;
+  std::atomic<bool> stop_{false}, finished_{false};
+  Pipeline::StreamPtr stream_;
+};
+
+// A single-producer single-consumer ring of floats with 64-bit monotonic indices: the audio
+// callback writes, the mic thread reads; no lock, no allocation after construction.
+class SpscRing {
+ public:
+  explicit SpscRing(std::size_t capacity);
+  // Producer: copies what fits, returns the count written (the rest is an overrun).
+  std::size_t write(const float* x, std::size_t n);
+  // Consumer: up to max samples into out.
+  std::size_t read(float* out, std::size_t max);
+
+ private:
+  std::vector<float> buf_;
+  std::atomic<std::uint64_t> head_{0}, tail_{0};
+};
+
+struct MicOptions {
+  std::string device;        // "" = default input, a number = device index, else a name substring
+  int sample_rate = 0;       // 0 = the device's default rate
+  double reopen_backoff_s = 1.0, reopen_backoff_max_s = 30.0;
+};
+
+// True if PortAudio sees at least one input device.
+bool microphone_available();
+// The input devices, one line each ("index: name (channels, default rate)").
+std::vector<std::string> list_input_devices();
+
+class MicSource {
+ public:
+  MicSource(Pipeline& p, MicOptions o, Metrics& m);
+  ~MicSource();
+  void start();  // opens the device (throws std::runtime_error naming it when it cannot)
+  void stop();
+  bool device_lost() const { return lost_; }
+  // Called by PortAudio's callback (sources.cpp) on the audio thread: copies, never blocks.
+  static void on_audio(const void* in, unsigned long frames, void* user);
+
+ private:
+  void run();
+  bool open_device(std::string& error);
+  void close_device();
+  Pipeline& p_;
+  MicOptions o_;
+  Metrics& m_;
+  void* pa_stream_ = nullptr;
+  int channels_ = 1;
+  double rate_ = 16000;
+  SpscRing ring_;
+  std::atomic<std::uint64_t> overruns_{0};
+  std::atomic<bool> stop_{false}, lost_{false}, pa_error_{false};
+  std::thread th_;
+  Pipeline::StreamPtr stream_;
+};
+
+}  // namespace behave::daemon

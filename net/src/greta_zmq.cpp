@@ -1,0 +1,188 @@
+#include "behave/net/greta_zmq.hpp"
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <deque>
+#include <mutex>
+#include <spdlog/logger.h>
+#include <stdexcept>
+#include <thread>
+#include <zmq.hpp>
+
+#include "behave/net/udp_frames.hpp"  // RateLimitedLog
+
+namespace behave::net {
+
+std::string validate(const GretaZmqConfig& c) {
+  if (c.endpoint.empty() || c.endpoint.find("://") == std::string::npos)
+    return "greta.zmq.endpoint = \"" + c.endpoint + "\": expected transport://address, e.g. tcp://127.0.0.1:5000";
+  if (!(c.header_interval_s >= 0.1 && c.header_interval_s <= 60))
+    return "greta.zmq.header_interval_s = " + std::to_string(c.header_interval_s) + ": must be 0.1-60";
+  if (c.sndhwm < 1 || c.sndhwm > 100000)
+    return "greta.zmq.sndhwm = " + std::to_string(c.sndhwm) + ": must be 1-100000";
+  if (!(c.idle_after_s >= 0 && c.idle_after_s <= 10))
+    return "greta.zmq.idle_after_s = " + std::to_string(c.idle_after_s) + ": must be 0-10";
+  if (!(c.neutral_fps >= 1 && c.neutral_fps <= 240))
+    return "greta.zmq.neutral_fps = " + std::to_string(c.neutral_fps) + ": must be 1-240";
+  if (c.queue_frames < 1 || c.queue_frames > 4096)
+    return "greta.zmq.queue_frames = " + std::to_string(c.queue_frames) + ": must be 1-4096";
+  return {};
+}
+
+std::string greta_data_line(std::uint64_t frame, const std::array<float, core::kNumOutputs>& v,
+                            const GretaZmqConfig& c) {
+  if (!c.invert_gaze_y) return core::greta_zmq_data(frame, v, c.au_c == GretaAuC::threshold);
+  auto w = v;
+  for (std::size_t i : {std::size_t(1), std::size_t(4), std::size_t(7)}) w[i] = -w[i];  // gaze_0_y, gaze_1_y, gaze_angle_y
+  return core::greta_zmq_data(frame, w, c.au_c == GretaAuC::threshold);
+}
+
+namespace {
+using Clock = std::chrono::steady_clock;
+Clock::duration secs(double s) {
+  return std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(s));
+}
+}  // namespace
+
+struct GretaZmqPublisher::Impl {
+  Impl(const GretaZmqConfig& c, std::shared_ptr<spdlog::logger> l) : cfg(c), log(std::move(l)), ctx(1), sock(ctx, zmq::socket_type::pub) {}
+
+  GretaZmqConfig cfg;
+  std::shared_ptr<spdlog::logger> log;
+  zmq::context_t ctx;
+  zmq::socket_t sock;
+  std::string bound;
+  const std::string header = core::greta_zmq_header();
+
+  std::mutex m;
+  std::condition_variable cv;
+  std::deque<std::array<float, core::kNumOutputs>> queue;
+  bool quit = false;
+  std::thread thread;
+
+  std::uint64_t frame = 0;  // publisher thread only
+  std::atomic<std::uint64_t> headers{0}, data{0}, neutral{0}, send_failed{0}, queue_dropped{0}, bad_frames{0},
+      last_frame{0};
+  RateLimitedLog send_log, frame_log;
+
+  void send(const std::string& s) {
+    try {
+      if (!sock.send(zmq::buffer(s), zmq::send_flags::dontwait)) {
+        ++send_failed;
+        if (auto msg = send_log.pass("greta.zmq: send would block, message dropped")) log->warn(*msg);
+      }
+    } catch (const zmq::error_t& e) {
+      ++send_failed;
+      if (auto msg = send_log.pass(std::string("greta.zmq: send failed: ") + e.what())) log->warn(*msg);
+    }
+  }
+  void send_header() {
+    send(header);
+    ++headers;
+  }
+  // Returns false (counted, logged) on a non-finite frame.
+  bool send_data(const std::array<float, core::kNumOutputs>& v, bool is_neutral) {
+    std::string line;
+    try {
+      line = greta_data_line(frame + 1, v, cfg);
+    } catch (const std::invalid_argument& e) {
+      ++bad_frames;
+      if (auto msg = frame_log.pass(std::string("greta.zmq: frame not sent: ") + e.what())) log->error(*msg);
+      return false;
+    }
+    ++frame;
+    send(line);
+    ++(is_neutral ? neutral : data);
+    last_frame = frame;
+    return true;
+  }
+
+  void run() {
+    const auto neutral_period = secs(1.0 / cfg.neutral_fps);
+    const auto idle_after = secs(cfg.idle_after_s);
+    const auto header_period = secs(cfg.header_interval_s);
+    const auto neutral_values = core::neutral_values();
+    auto now = Clock::now();
+    auto next_header = now + header_period;  // the first went out at bind
+    auto next_neutral = now + idle_after;
+    std::deque<std::array<float, core::kNumOutputs>> batch;
+    for (;;) {
+      {
+        std::unique_lock lk(m);
+        cv.wait_until(lk, std::min(next_header, next_neutral), [&] { return quit || !queue.empty(); });
+        if (quit) break;
+        batch.swap(queue);
+      }
+      now = Clock::now();
+      for (const auto& v : batch) send_data(v, false);
+      if (!batch.empty()) next_neutral = now + idle_after;
+      batch.clear();
+      if (now >= next_header) {
+        send_header();
+        next_header += header_period;
+        if (next_header <= now) next_header = now + header_period;  // fell behind: no burst
+      }
+      if (now >= next_neutral) {
+        send_data(neutral_values, true);
+        next_neutral += neutral_period;
+        if (next_neutral <= now) next_neutral = now + neutral_period;
+      }
+    }
+    sock.close();
+  }
+};
+
+GretaZmqPublisher::GretaZmqPublisher(const GretaZmqConfig& cfg, std::shared_ptr<spdlog::logger> log) {
+  if (std::string e = validate(cfg); !e.empty()) throw std::invalid_argument(e);
+  if (!log) log = std::make_shared<spdlog::logger>("net.greta", spdlog::sinks_init_list{});
+  impl_ = std::make_unique<Impl>(cfg, std::move(log));
+  auto& im = *impl_;
+  try {
+    im.sock.set(zmq::sockopt::sndhwm, cfg.sndhwm);
+    im.sock.set(zmq::sockopt::linger, 0);
+    im.sock.bind(cfg.endpoint);
+    im.bound = im.sock.get(zmq::sockopt::last_endpoint);
+  } catch (const zmq::error_t& e) {
+    throw std::runtime_error("greta.zmq.endpoint = \"" + cfg.endpoint + "\": cannot bind: " + e.what());
+  }
+  im.send_header();
+  im.thread = std::thread([&im] { im.run(); });
+}
+
+GretaZmqPublisher::~GretaZmqPublisher() { stop(); }
+
+const std::string& GretaZmqPublisher::endpoint() const { return impl_->bound; }
+
+void GretaZmqPublisher::push(const core::BehaviourFrame& f) {
+  auto& im = *impl_;
+  {
+    std::lock_guard lk(im.m);
+    if (im.quit) return;
+    if (im.queue.size() >= im.cfg.queue_frames) {
+      im.queue.pop_front();
+      ++im.queue_dropped;
+    }
+    im.queue.push_back(f.v);
+  }
+  im.cv.notify_one();
+}
+
+void GretaZmqPublisher::stop() {
+  if (!impl_) return;
+  {
+    std::lock_guard lk(impl_->m);
+    impl_->quit = true;
+  }
+  impl_->cv.notify_one();
+  if (impl_->thread.joinable()) impl_->thread.join();
+}
+
+GretaZmqCounters GretaZmqPublisher::counters() const {
+  const auto& im = *impl_;
+  return {im.headers.load(),    im.data.load(),       im.neutral.load(),   im.send_failed.load(),
+          im.queue_dropped.load(), im.bad_frames.load(), im.last_frame.load()};
+}
+
+}  // namespace behave::net

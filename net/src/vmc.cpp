@@ -1,0 +1,415 @@
+#include "behave/net/vmc.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <bit>
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/udp.hpp>
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <deque>
+#include <mutex>
+#include <optional>
+#include <spdlog/logger.h>
+#include <stdexcept>
+#include <thread>
+
+#include "behave/core/channels.hpp"
+#include "behave/net/udp_frames.hpp"  // parse_host_port, RateLimitedLog
+
+namespace behave::net {
+
+namespace asio = boost::asio;
+using udp = asio::ip::udp;
+
+// ---- OSC ----
+
+namespace {
+
+void put_u32(std::vector<std::uint8_t>& o, std::uint32_t v) {
+  o.push_back(static_cast<std::uint8_t>(v >> 24));
+  o.push_back(static_cast<std::uint8_t>(v >> 16));
+  o.push_back(static_cast<std::uint8_t>(v >> 8));
+  o.push_back(static_cast<std::uint8_t>(v));
+}
+
+void put_string(std::vector<std::uint8_t>& o, std::string_view s) {
+  o.insert(o.end(), s.begin(), s.end());
+  const std::size_t pad = 4 - s.size() % 4;  // at least one NUL
+  o.insert(o.end(), pad, 0);
+}
+
+}  // namespace
+
+std::vector<std::uint8_t> encode_osc(const OscMessage& m) {
+  std::vector<std::uint8_t> o;
+  o.reserve(64);
+  put_string(o, m.address);
+  std::string tags = ",";
+  for (const auto& a : m.args) tags += std::holds_alternative<std::int32_t>(a) ? 'i' : std::holds_alternative<float>(a) ? 'f' : 's';
+  put_string(o, tags);
+  for (const auto& a : m.args) {
+    if (const auto* i = std::get_if<std::int32_t>(&a)) put_u32(o, static_cast<std::uint32_t>(*i));
+    else if (const auto* f = std::get_if<float>(&a)) put_u32(o, std::bit_cast<std::uint32_t>(*f));
+    else put_string(o, std::get<std::string>(a));
+  }
+  return o;
+}
+
+std::vector<std::uint8_t> encode_osc_bundle(const std::vector<std::vector<std::uint8_t>>& elements,
+                                            std::uint64_t timetag) {
+  std::vector<std::uint8_t> o;
+  std::size_t n = 16;
+  for (const auto& e : elements) n += 4 + e.size();
+  o.reserve(n);
+  put_string(o, "#bundle");
+  put_u32(o, static_cast<std::uint32_t>(timetag >> 32));
+  put_u32(o, static_cast<std::uint32_t>(timetag));
+  for (const auto& e : elements) {
+    put_u32(o, static_cast<std::uint32_t>(e.size()));
+    o.insert(o.end(), e.begin(), e.end());
+  }
+  return o;
+}
+
+// ---- Rotations ----
+
+namespace {
+
+Quaternion qmul(const Quaternion& a, const Quaternion& b) {
+  return {a.w * b.x + a.x * b.w + a.y * b.z - a.z * b.y, a.w * b.y - a.x * b.z + a.y * b.w + a.z * b.x,
+          a.w * b.z + a.x * b.y - a.y * b.x + a.z * b.w, a.w * b.w - a.x * b.x - a.y * b.y - a.z * b.z};
+}
+Quaternion qaxis(int axis, double theta) {
+  const double s = std::sin(theta / 2), c = std::cos(theta / 2);
+  Quaternion q{0, 0, 0, c};
+  (axis == 0 ? q.x : axis == 1 ? q.y : q.z) = s;
+  return q;
+}
+Quaternion canonical(Quaternion q) {
+  const double n = std::sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w);
+  if (!(n > 0)) return {};
+  const double k = (q.w < 0 ? -1.0 : 1.0) / n;
+  return {q.x * k, q.y * k, q.z * k, q.w * k};
+}
+
+}  // namespace
+
+Quaternion head_quaternion(double rx, double ry, double rz) {
+  return canonical(qmul(qmul(qaxis(0, rx), qaxis(1, ry)), qaxis(2, rz)));
+}
+
+EyeRotation eye_rotation(const std::array<double, 3>& g, double rx, double ry, double rz) {
+  const double ca = std::cos(rx), sa = std::sin(rx), cb = std::cos(ry), sb = std::sin(ry), cc = std::cos(rz),
+               sc = std::sin(rz);
+  // R = Rx·Ry·Rz
+  const double R[3][3] = {{cb * cc, -cb * sc, sb},
+                          {sa * sb * cc + ca * sc, -sa * sb * sc + ca * cc, -sa * cb},
+                          {-ca * sb * cc + sa * sc, ca * sb * sc + sa * cc, ca * cb}};
+  const double d[3] = {-g[0], -g[1], -g[2]};
+  double e[3];
+  for (int i = 0; i < 3; ++i) e[i] = R[0][i] * d[0] + R[1][i] * d[1] + R[2][i] * d[2];  // Rᵀd
+  EyeRotation r;
+  r.yaw = std::clamp(std::atan2(e[0], e[2]), -0.5, 0.5);
+  r.pitch = std::clamp(std::atan2(-e[1], std::sqrt(e[0] * e[0] + e[2] * e[2])), -0.4, 0.4);
+  r.q = canonical(qmul(qaxis(1, r.yaw), qaxis(0, r.pitch)));
+  return r;
+}
+
+// ---- Mapping ----
+
+const std::vector<VmcAuTarget>& default_vmc_au_map(VmcBlendshapeSet set) {
+  static const std::vector<VmcAuTarget> arkit = [] {
+    std::vector<VmcAuTarget> m;
+    auto lr = [&](const char* au, const std::string& base, double gain) {
+      m.push_back({au, base + "Left", gain});
+      m.push_back({au, base + "Right", gain});
+    };
+    m.push_back({"AU01", "browInnerUp", 1.0});
+    lr("AU02", "browOuterUp", 1.0);
+    lr("AU04", "browDown", 1.0);
+    lr("AU05", "eyeWide", 1.0);
+    lr("AU06", "cheekSquint", 1.0);
+    lr("AU07", "eyeSquint", 1.0);
+    lr("AU09", "noseSneer", 1.0);
+    lr("AU10", "mouthUpperUp", 1.0);
+    lr("AU12", "mouthSmile", 1.0);
+    lr("AU14", "mouthDimple", 1.0);
+    lr("AU15", "mouthFrown", 1.0);
+    m.push_back({"AU17", "mouthShrugLower", 1.0});
+    m.push_back({"AU17", "mouthShrugUpper", 0.3});
+    lr("AU20", "mouthStretch", 1.0);
+    lr("AU23", "mouthPress", 0.5);
+    lr("AU25", "mouthLowerDown", 0.3);
+    m.push_back({"AU26", "jawOpen", 1.0});
+    lr("AU45", "eyeBlink", 1.67);
+    return m;
+  }();
+  static const std::vector<VmcAuTarget> vrm0 = {
+      {"AU45", "Blink", 1.67}, {"AU26", "A", 1.0}, {"AU12", "Joy", 1.0}, {"AU04", "Angry", 1.0}, {"AU15", "Sorrow", 1.0}};
+  return set == VmcBlendshapeSet::vrm0 ? vrm0 : arkit;
+}
+
+namespace {
+
+const std::vector<VmcAuTarget>& effective_map(const VmcConfig& c) {
+  return c.au_map.empty() ? default_vmc_au_map(c.blendshape_set) : c.au_map;
+}
+
+bool valid_shape(const std::string& s) {
+  if (s.empty() || s.size() > 63) return false;
+  return std::all_of(s.begin(), s.end(), [](char ch) {
+    return (ch >= 'A' && ch <= 'Z') || (ch >= 'a' && ch <= 'z') || (ch >= '0' && ch <= '9') || ch == '_';
+  });
+}
+
+std::optional<std::size_t> au_index(const std::string& au) {
+  if (au.size() != 4 || au.compare(0, 2, "AU") != 0) return std::nullopt;
+  return core::output_index(au + "_r");
+}
+
+std::string num(double x) { return std::to_string(x); }
+
+}  // namespace
+
+std::string validate(const VmcConfig& c) {
+  std::string host;
+  std::uint16_t port = 0;
+  if (std::string e = parse_host_port(c.target, host, port); !e.empty())
+    return "vmc.target = \"" + c.target + "\": " + e;
+  const std::pair<const char*, const std::array<float, 3>*> pos[] = {
+      {"Head", &c.head_pos}, {"LeftEye", &c.left_eye_pos}, {"RightEye", &c.right_eye_pos}};
+  for (const auto& [name, p] : pos)
+    for (float x : *p)
+      if (!std::isfinite(x) || std::fabs(x) > 10)
+        return std::string("vmc.bone_pos.") + name + ": " + num(x) + ": must be finite, |x| <= 10 m";
+  for (std::size_t i = 0; i < c.au_map.size(); ++i) {
+    const auto& t = c.au_map[i];
+    const std::string key = "vmc.au_map[" + std::to_string(i) + "]";
+    if (!au_index(t.au)) return key + ".au = \"" + t.au + "\": not one of the 17 output AUs (AU01 … AU45)";
+    if (!valid_shape(t.shape)) return key + ".shape = \"" + t.shape + "\": must be [A-Za-z0-9_]{1,63}";
+    if (!std::isfinite(t.gain) || t.gain < 0 || t.gain > 100)
+      return key + ".gain = " + num(t.gain) + ": must be 0-100";
+  }
+  if (c.max_datagram < 512 || c.max_datagram > 65507)
+    return "vmc.max_datagram = " + std::to_string(c.max_datagram) + ": must be 512-65507";
+  if (!(c.idle_after_s >= 0 && c.idle_after_s <= 10))
+    return "vmc.idle_after_s = " + num(c.idle_after_s) + ": must be 0-10";
+  if (!(c.fps >= 1 && c.fps <= 240)) return "vmc.fps = " + num(c.fps) + ": must be 1-240";
+  if (c.queue_frames < 1 || c.queue_frames > 4096)
+    return "vmc.queue_frames = " + std::to_string(c.queue_frames) + ": must be 1-4096";
+  return {};
+}
+
+std::vector<OscMessage> vmc_messages(const std::array<float, core::kNumOutputs>& v, double t, const VmcConfig& c) {
+  const auto cv = core::canonical_values(v, 0);
+  const double rx = cv[8], ry = cv[9], rz = cv[10];
+  std::vector<OscMessage> out;
+  out.reserve(48);
+  out.push_back({"/VMC/Ext/OK", {std::int32_t{1}}});
+  out.push_back({"/VMC/Ext/T", {static_cast<float>(t)}});
+
+  auto bone = [&](const char* name, const std::array<float, 3>& p, const Quaternion& q) {
+    out.push_back({"/VMC/Ext/Bone/Pos",
+                   {std::string(name), p[0], p[1], p[2], static_cast<float>(q.x), static_cast<float>(q.y),
+                    static_cast<float>(q.z), static_cast<float>(q.w)}});
+  };
+  const EyeRotation right = eye_rotation({cv[0], cv[1], cv[2]}, rx, ry, rz);  // gaze_0: the face's right eye
+  const EyeRotation left = eye_rotation({cv[3], cv[4], cv[5]}, rx, ry, rz);   // gaze_1: its left eye
+  bone("Head", c.head_pos, head_quaternion(rx, ry, rz));
+  const bool eye_bones = c.eyes != VmcEyes::blendshapes, eye_shapes = c.eyes != VmcEyes::bones;
+  if (eye_bones) {
+    bone("LeftEye", c.left_eye_pos, left.q);
+    bone("RightEye", c.right_eye_pos, right.q);
+  }
+
+  // Blendshapes: a name given by several entries keeps the largest weight, at its first position.
+  std::vector<std::pair<std::string, double>> shapes;
+  for (const auto& e : effective_map(c)) {
+    const auto i = au_index(e.au);
+    if (!i) throw std::invalid_argument("vmc: unknown AU \"" + e.au + "\"");
+    const double w = std::clamp(e.gain * cv[*i] / 5.0, 0.0, 1.0);
+    auto it = std::find_if(shapes.begin(), shapes.end(), [&](const auto& s) { return s.first == e.shape; });
+    if (it == shapes.end()) shapes.emplace_back(e.shape, w);
+    else it->second = std::max(it->second, w);
+  }
+  if (eye_shapes) {
+    auto pos = [](double x, double lim) { return std::clamp(x / lim, 0.0, 1.0); };
+    if (c.blendshape_set == VmcBlendshapeSet::arkit) {
+      // yaw > 0 looks towards the avatar's own right: outwards for the right eye, inwards for the left.
+      shapes.emplace_back("eyeLookDownLeft", pos(left.pitch, 0.4));
+      shapes.emplace_back("eyeLookInLeft", pos(left.yaw, 0.5));
+      shapes.emplace_back("eyeLookOutLeft", pos(-left.yaw, 0.5));
+      shapes.emplace_back("eyeLookUpLeft", pos(-left.pitch, 0.4));
+      shapes.emplace_back("eyeLookDownRight", pos(right.pitch, 0.4));
+      shapes.emplace_back("eyeLookInRight", pos(-right.yaw, 0.5));
+      shapes.emplace_back("eyeLookOutRight", pos(right.yaw, 0.5));
+      shapes.emplace_back("eyeLookUpRight", pos(-right.pitch, 0.4));
+    } else {
+      const double yaw = (left.yaw + right.yaw) / 2, pitch = (left.pitch + right.pitch) / 2;
+      shapes.emplace_back("LookUp", pos(-pitch, 0.4));
+      shapes.emplace_back("LookDown", pos(pitch, 0.4));
+      shapes.emplace_back("LookLeft", pos(-yaw, 0.5));   // the avatar's own left
+      shapes.emplace_back("LookRight", pos(yaw, 0.5));
+    }
+  }
+  for (auto& [name, w] : shapes) out.push_back({"/VMC/Ext/Blend/Val", {name, static_cast<float>(w)}});
+  out.push_back({"/VMC/Ext/Blend/Apply", {}});
+  return out;
+}
+
+std::vector<std::vector<std::uint8_t>> vmc_datagrams(const std::vector<OscMessage>& msgs, const VmcConfig& c) {
+  std::vector<std::vector<std::uint8_t>> out;
+  if (!c.bundle) {
+    for (const auto& m : msgs) out.push_back(encode_osc(m));
+    return out;
+  }
+  std::vector<std::vector<std::uint8_t>> cur;
+  std::size_t size = 16;
+  for (const auto& m : msgs) {
+    auto e = encode_osc(m);
+    if (!cur.empty() && size + 4 + e.size() > c.max_datagram) {
+      out.push_back(encode_osc_bundle(cur));
+      cur.clear();
+      size = 16;
+    }
+    size += 4 + e.size();
+    cur.push_back(std::move(e));
+  }
+  if (!cur.empty()) out.push_back(encode_osc_bundle(cur));
+  return out;
+}
+
+// ---- Sink ----
+
+namespace {
+using Clock = std::chrono::steady_clock;
+Clock::duration secs(double s) {
+  return std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(s));
+}
+}  // namespace
+
+struct VmcSink::Impl {
+  Impl(const VmcConfig& c, std::shared_ptr<spdlog::logger> l) : cfg(c), log(std::move(l)), sock(io) {}
+
+  VmcConfig cfg;
+  std::shared_ptr<spdlog::logger> log;
+  asio::io_context io;  // owns the socket; never run (synchronous sends)
+  udp::socket sock;
+  udp::endpoint target;
+
+  std::mutex m;
+  std::condition_variable cv;
+  std::deque<std::array<float, core::kNumOutputs>> queue;
+  bool quit = false;
+  std::thread thread;
+
+  std::uint64_t n = 0;  // output clock, sink thread only
+  std::atomic<std::uint64_t> frames{0}, neutral{0}, datagrams{0}, send_failed{0}, queue_dropped{0}, bad_frames{0};
+  RateLimitedLog send_log, frame_log;
+
+  void send_frame(const std::array<float, core::kNumOutputs>& v, bool is_neutral) {
+    std::vector<std::vector<std::uint8_t>> dg;
+    try {
+      dg = vmc_datagrams(vmc_messages(v, static_cast<double>(n) / cfg.fps, cfg), cfg);
+    } catch (const std::invalid_argument& e) {
+      ++bad_frames;
+      if (auto msg = frame_log.pass(std::string("vmc: frame not sent: ") + e.what())) log->error(*msg);
+      return;
+    }
+    ++n;
+    for (const auto& d : dg) {
+      boost::system::error_code ec;
+      sock.send_to(asio::buffer(d), target, 0, ec);
+      if (ec) {
+        ++send_failed;
+        if (auto msg = send_log.pass("vmc: send to " + cfg.target + " failed: " + ec.message())) log->warn(*msg);
+      } else {
+        ++datagrams;
+      }
+    }
+    ++(is_neutral ? neutral : frames);
+  }
+
+  void run() {
+    const auto period = secs(1.0 / cfg.fps), idle_after = secs(cfg.idle_after_s);
+    const auto neutral_values = core::neutral_values();
+    auto next_neutral = Clock::now() + idle_after;
+    std::deque<std::array<float, core::kNumOutputs>> batch;
+    for (;;) {
+      {
+        std::unique_lock lk(m);
+        cv.wait_until(lk, next_neutral, [&] { return quit || !queue.empty(); });
+        if (quit) break;
+        batch.swap(queue);
+      }
+      const auto now = Clock::now();
+      for (const auto& v : batch) send_frame(v, false);
+      if (!batch.empty()) next_neutral = now + idle_after;
+      batch.clear();
+      if (now >= next_neutral) {
+        send_frame(neutral_values, true);
+        next_neutral += period;
+        if (next_neutral <= now) next_neutral = now + period;
+      }
+    }
+    boost::system::error_code ec;
+    sock.close(ec);
+  }
+};
+
+VmcSink::VmcSink(const VmcConfig& cfg, std::shared_ptr<spdlog::logger> log) {
+  if (std::string e = validate(cfg); !e.empty()) throw std::invalid_argument(e);
+  if (!log) log = std::make_shared<spdlog::logger>("net.vmc", spdlog::sinks_init_list{});
+  impl_ = std::make_unique<Impl>(cfg, std::move(log));
+  auto& im = *impl_;
+  std::string host;
+  std::uint16_t port = 0;
+  (void)parse_host_port(cfg.target, host, port);
+  udp::resolver resolver(im.io);
+  boost::system::error_code ec;
+  const auto res = resolver.resolve(host, std::to_string(port), udp::resolver::numeric_service, ec);
+  if (ec || res.empty())
+    throw std::invalid_argument("vmc.target = \"" + cfg.target + "\": cannot resolve host: " +
+                                (ec ? ec.message() : "no address"));
+  im.target = *res.begin();
+  im.sock.open(im.target.protocol(), ec);
+  if (!ec) im.sock.non_blocking(true, ec);
+  if (ec) throw std::runtime_error("vmc: cannot open a UDP socket: " + ec.message());
+  im.thread = std::thread([&im] { im.run(); });
+}
+
+VmcSink::~VmcSink() { stop(); }
+
+void VmcSink::push(const core::BehaviourFrame& f) {
+  auto& im = *impl_;
+  {
+    std::lock_guard lk(im.m);
+    if (im.quit) return;
+    if (im.queue.size() >= im.cfg.queue_frames) {
+      im.queue.pop_front();
+      ++im.queue_dropped;
+    }
+    im.queue.push_back(f.v);
+  }
+  im.cv.notify_one();
+}
+
+void VmcSink::stop() {
+  if (!impl_) return;
+  {
+    std::lock_guard lk(impl_->m);
+    impl_->quit = true;
+  }
+  impl_->cv.notify_one();
+  if (impl_->thread.joinable()) impl_->thread.join();
+}
+
+VmcCounters VmcSink::counters() const {
+  const auto& im = *impl_;
+  return {im.frames.load(), im.neutral.load(), im.datagrams.load(), im.send_failed.load(), im.queue_dropped.load(),
+          im.bad_frames.load()};
+}
+
+}  // namespace behave::net

@@ -1,0 +1,378 @@
+// End-to-end tests of the real behaved on loopback: started from a configuration file and
+// waited for by readiness (READY=1 on NOTIFY_SOCKET), driven over WebSocket, UDP and ZeroMQ as
+// a frontend drives it, stopped with signals. Every wait has a deadline.
+#include <gtest/gtest.h>
+#include <signal.h>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <sstream>
+#include <thread>
+
+#include <boost/asio.hpp>
+#include <nlohmann/json.hpp>
+#include <zmq.hpp>
+
+#include "behave/core/formats.hpp"
+#include "behave/features/audio.hpp"
+#include "behave/net/udp_audio.hpp"
+#include "daemon.hpp"
+#include "process.hpp"
+#include "wav.hpp"
+#include "ws_client.hpp"
+
+using namespace behave::test;
+using nlohmann::json;
+namespace fs = std::filesystem;
+
+namespace {
+
+const std::string kSample = std::string(BEHAVE_SOURCE_DIR) + "/models/samples/libri_sense_and_sensibility.wav";
+
+const std::vector<float>& speech() {
+  static const std::vector<float> s = behave::features::load_audio(kSample);
+  return s;
+}
+
+struct Ports {
+  std::uint16_t http = free_port(), zmq = free_port(), udp_in = free_port(true);
+};
+
+// A configuration on test ports; `extra` is merged over it.
+std::string config(const Ports& p, const json& extra = json::object()) {
+  json c = {{"model", "rules"},
+            {"http", {{"port", p.http}, {"web_root", "web"}}},
+            {"greta", {{"zmq", {{"endpoint", "tcp://127.0.0.1:" + std::to_string(p.zmq)}}}}},
+            {"source", {{"mode", "none"}}}};
+  c.merge_patch(extra);
+  return c.dump(2);
+}
+
+// Reads messages until `pred` says stop or the deadline passes; returns the JSON messages seen.
+std::vector<json> read_until(WsClient& ws, double timeout_s, const std::function<bool(const json&)>& stop) {
+  std::vector<json> out;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+  while (std::chrono::steady_clock::now() < deadline) {
+    const auto left = std::chrono::duration<double>(deadline - std::chrono::steady_clock::now()).count();
+    const auto m = ws.read(std::max(0.01, left));
+    if (!m) break;
+    out.push_back(json::parse(*m));
+    if (stop(out.back())) break;
+  }
+  return out;
+}
+
+void check_frame_values(const json& f) {
+  ASSERT_EQ(f["au"].size(), 17u);
+  for (const auto& a : f["au"]) {
+    EXPECT_GE(a.get<double>(), 0.0);
+    EXPECT_LE(a.get<double>(), 5.0);
+  }
+  for (const auto& h : f["head"]) EXPECT_LE(std::abs(h.get<double>()), M_PI);
+  const auto& g = f["gaze"];
+  ASSERT_EQ(g.size(), 6u);
+  for (int e = 0; e < 2; ++e) {
+    const double n = std::hypot(g[3 * e].get<double>(), g[3 * e + 1].get<double>(), g[3 * e + 2].get<double>());
+    EXPECT_NEAR(n, 1.0, 2e-4);
+  }
+}
+
+// Sends `seconds` of the sample speech as s16le 16 kHz, 20 ms per message.
+void send_speech(WsClient& ws, double seconds, double pace = 0) {
+  const auto& s = speech();
+  const std::size_t n = std::min(s.size(), static_cast<std::size_t>(seconds * 16000));
+  std::vector<std::int16_t> pcm(320);
+  for (std::size_t i = 0; i < n; i += 320) {
+    const std::size_t k = std::min<std::size_t>(320, n - i);
+    for (std::size_t j = 0; j < k; ++j) pcm[j] = static_cast<std::int16_t>(std::lrint(s[i + j] * 32767.0f));
+    ASSERT_TRUE(ws.send_binary(pcm.data(), k * 2)) << ws.error();
+    if (pace > 0) std::this_thread::sleep_for(std::chrono::duration<double>(0.02 / pace));
+  }
+}
+
+}  // namespace
+
+TEST(DaemonE2E, AFileSourceSubscriberGetsHelloThenFramesAt30Fps) {
+  Ports p;
+  Daemon d(config(p, {{"source", {{"mode", "file"}, {"file", {{"path", kSample}, {"loop", true}, {"paced", true}}}}}}));
+  WsClient ws;
+  ASSERT_TRUE(ws.connect(p.http, "/v1/frames")) << ws.error();
+  const auto first = ws.read(5);
+  ASSERT_TRUE(first);
+  const json hello = json::parse(*first);
+  EXPECT_EQ(hello["type"], "hello");
+  EXPECT_EQ(hello["stream"]["id"], "mic");
+  EXPECT_EQ(hello["stream"]["source"], "file");
+  EXPECT_EQ(hello["stream"]["active"], true);
+  EXPECT_EQ(hello["model"], "rules");
+  EXPECT_GT(hello["latency_s"].get<double>(), 0.1);
+  // The first frame comes D after the stream started; from then on, 30 per second.
+  const auto firstframe = ws.read(5);
+  ASSERT_TRUE(firstframe);
+  const auto t0 = std::chrono::steady_clock::now();
+  auto msgs = read_until(ws, 3.0, [](const json&) { return false; });
+  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  msgs.insert(msgs.begin(), json::parse(*firstframe));
+  ASSERT_GT(msgs.size(), 10u);
+  std::int64_t last = -1;
+  for (const auto& m : msgs) {
+    ASSERT_EQ(m["type"], "frame") << m.dump();
+    const auto seq = m["seq"].get<std::int64_t>();
+    EXPECT_GT(seq, last);
+    EXPECT_NEAR(m["t"].get<double>(), (seq + 0.5) / 30.0, 1e-6);
+    last = seq;
+    check_frame_values(m);
+  }
+  // 30 fps, paced by the audio clock (±4 frames: frames leave in hops of 9 at most).
+  EXPECT_NEAR(static_cast<double>(msgs.size()), 30.0 * secs, 4.0) << secs << " s";
+  EXPECT_EQ(msgs.back()["seq"].get<std::int64_t>() - msgs.front()["seq"].get<std::int64_t>() + 1,
+            static_cast<std::int64_t>(msgs.size()))
+      << "no gap in seq";
+  // The viewer page and the health endpoint are served on the same port.
+  EXPECT_EQ(http_get(p.http, "/healthz").status, 200);
+  d.signal(SIGTERM);
+  EXPECT_EQ(d.wait(), 0) << d.log();
+  EXPECT_NE(d.log().find("stopped"), std::string::npos);
+}
+
+TEST(DaemonE2E, AudioIngestedOverWebSocketComesBackAsFramesThenEnd) {
+  Ports p;
+  Daemon d(config(p));
+  WsClient sub;
+  ASSERT_TRUE(sub.connect(p.http, "/v1/frames?stream=tts")) << sub.error();
+  const auto inactive = json::parse(sub.read(5).value_or("{}"));
+  EXPECT_EQ(inactive["stream"]["active"], false);
+
+  WsClient ws;
+  ASSERT_TRUE(ws.connect(p.http, "/v1/ingest")) << ws.error();
+  ASSERT_TRUE(ws.send_text(R"({"type":"start","sample_rate":16000,"format":"s16le","stream":"tts"})"));
+  const json ack = json::parse(ws.read(5).value_or("{}"));
+  ASSERT_EQ(ack["type"], "hello") << ack.dump();
+  EXPECT_EQ(ack["stream"]["id"], "tts");
+  EXPECT_EQ(ack["stream"]["source"], "ws");
+  send_speech(ws, 3.0);
+  ASSERT_TRUE(ws.send_text(R"({"type":"stop"})"));
+  const auto back = read_until(ws, 20, [](const json& m) { return m["type"] == "end"; });
+  ASSERT_FALSE(back.empty());
+  ASSERT_EQ(back.back()["type"], "end");
+  std::size_t frames = 0;
+  for (const auto& m : back)
+    if (m["type"] == "frame") {
+      ASSERT_EQ(m["seq"].get<std::size_t>(), frames);
+      check_frame_values(m);
+      ++frames;
+    }
+  // protocols.md §1.3: N = floor(n·30/16000) frames precede end (3 s → 90).
+  EXPECT_EQ(frames, 90u);
+  EXPECT_EQ(back.back()["frames"].get<std::size_t>(), 90u);
+  EXPECT_EQ(back.back()["reason"], "stop");
+  // The subscriber of that id saw the same stream.
+  const auto seen = read_until(sub, 10, [](const json& m) { return m["type"] == "end"; });
+  std::size_t sub_frames = 0;
+  for (const auto& m : seen) sub_frames += m["type"] == "frame";
+  EXPECT_EQ(sub_frames, 90u);
+  d.signal(SIGINT);
+  EXPECT_EQ(d.wait(), 0) << d.log();
+}
+
+TEST(DaemonE2E, AudioIngestedOverUdpProducesFramesForThatStream) {
+  Ports p;
+  Daemon d(config(p, {{"udp_in", {{"enabled", true}, {"bind", "127.0.0.1:" + std::to_string(p.udp_in)}}}}));
+  WsClient sub;
+  ASSERT_TRUE(sub.connect(p.http, "/v1/frames?stream=udp-7")) << sub.error();
+  (void)sub.read(5);  // the inactive hello
+  boost::asio::io_context io;
+  boost::asio::ip::udp::socket sock(io, boost::asio::ip::udp::v4());
+  const boost::asio::ip::udp::endpoint to(boost::asio::ip::make_address("127.0.0.1"), p.udp_in);
+  const auto& s = speech();
+  const std::size_t n = 32000;  // 2 s
+  std::vector<std::int16_t> pcm(320);
+  std::uint32_t seq = 0;
+  for (std::size_t i = 0; i < n; i += 320, ++seq) {
+    for (std::size_t j = 0; j < 320; ++j) pcm[j] = static_cast<std::int16_t>(std::lrint(s[i + j] * 32767.0f));
+    behave::net::UdpAudioHeader h;
+    h.flags = i == 0 ? behave::net::kUdpFlagStart : (i + 320 >= n ? behave::net::kUdpFlagEnd : 0);
+    h.stream_id = 7;
+    h.seq = seq;
+    h.sample_rate = 16000;
+    h.sample_count = 320;
+    h.first_sample = i;
+    const auto dg = behave::net::encode_udp_audio(h, reinterpret_cast<const std::uint8_t*>(pcm.data()), 640);
+    sock.send_to(boost::asio::buffer(dg), to);
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  const auto msgs = read_until(sub, 20, [](const json& m) { return m["type"] == "end"; });
+  ASSERT_FALSE(msgs.empty());
+  EXPECT_EQ(msgs.front()["type"], "hello");
+  EXPECT_EQ(msgs.front()["stream"]["source"], "udp");
+  std::size_t frames = 0;
+  for (const auto& m : msgs) frames += m["type"] == "frame";
+  EXPECT_EQ(frames, 60u);
+  EXPECT_EQ(msgs.back()["type"], "end");
+  const std::string metrics = http_get(p.http, "/metrics").body;
+  EXPECT_NE(metrics.find("behave_udp_ingest_packets_total{result=\"ok\"} 100"), std::string::npos) << metrics;
+  d.signal(SIGTERM);
+  EXPECT_EQ(d.wait(), 0);
+}
+
+TEST(DaemonE2E, GretaZeroMqSubscriberGetsHeaderAndDataAsProtocolsSays) {
+  Ports p;
+  Daemon d(config(p, {{"source", {{"mode", "file"}, {"file", {{"path", kSample}, {"loop", true}, {"paced", true}}}}}}));
+  zmq::context_t ctx;
+  zmq::socket_t sub(ctx, zmq::socket_type::sub);
+  sub.set(zmq::sockopt::subscribe, "");
+  sub.set(zmq::sockopt::rcvtimeo, 3000);
+  sub.connect("tcp://127.0.0.1:" + std::to_string(p.zmq));
+  bool header = false;
+  std::vector<std::string> data;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(8);
+  while ((!header || data.size() < 40) && std::chrono::steady_clock::now() < deadline) {
+    zmq::message_t m;
+    if (!sub.recv(m)) break;
+    const std::string s = m.to_string();
+    if (s.rfind("HEADER:", 0) == 0) {
+      EXPECT_EQ(s, behave::core::greta_zmq_header());  // byte for byte
+      header = true;
+    } else if (header) {
+      ASSERT_EQ(s.rfind("DATA:", 0), 0u) << s;
+      data.push_back(s.substr(5));
+    }
+  }
+  ASSERT_TRUE(header);
+  ASSERT_GE(data.size(), 40u);
+  std::int64_t prev = 0;
+  for (const auto& line : data) {
+    std::vector<std::string> f;
+    std::stringstream ss(line);
+    for (std::string x; std::getline(ss, x, ',');) f.push_back(x);
+    ASSERT_EQ(f.size(), 53u) << line;
+    const std::int64_t frame = std::stoll(f[0]);
+    if (prev) EXPECT_EQ(frame, prev + 1);
+    prev = frame;
+    char ts[32];
+    std::snprintf(ts, sizeof ts, "%.3f", (frame - 1) / 30.0);
+    EXPECT_EQ(f[2], ts);
+    EXPECT_EQ(f[1], "0");
+    EXPECT_EQ(f[3], "1.00");
+    EXPECT_EQ(f[4], "1");
+    EXPECT_EQ(line.find("e"), std::string::npos) << "no exponent";
+    EXPECT_EQ(line.find(" "), std::string::npos);
+  }
+  d.signal(SIGTERM);
+  EXPECT_EQ(d.wait(), 0);
+}
+
+TEST(DaemonE2E, AStalledSubscriberDoesNotDelayAFastOne) {
+  Ports p;
+  Daemon d(config(p, {{"ws", {{"send_queue", 20}}}}));
+  WsClient stalled, fast;
+  ASSERT_TRUE(stalled.connect(p.http, "/v1/frames?stream=long", {}, 5, 4096)) << stalled.error();
+  ASSERT_TRUE(fast.connect(p.http, "/v1/frames?stream=long")) << fast.error();
+  (void)fast.read(5);  // inactive hello
+  WsClient ws;
+  ASSERT_TRUE(ws.connect(p.http, "/v1/ingest"));
+  ASSERT_TRUE(ws.send_text(R"({"type":"start","sample_rate":16000,"format":"s16le","stream":"long","frames":false})"));
+  ASSERT_EQ(json::parse(ws.read(5).value_or("{}"))["type"], "hello");
+  send_speech(ws, 24.0, 4.0);  // 24 s of audio at 4x real time: 720 frames, in bursts of 9
+  ASSERT_TRUE(ws.send_text(R"({"type":"stop"})"));
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto msgs = read_until(fast, 60, [](const json& m) { return m["type"] == "end"; });
+  std::size_t frames = 0;
+  for (const auto& m : msgs) frames += m["type"] == "frame";
+  EXPECT_EQ(frames, msgs.back()["frames"].get<std::size_t>()) << "the fast subscriber lost nothing";
+  EXPECT_EQ(frames, 720u);
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 30.0);
+  // The stalled one never read: what its socket buffers could not take waited in its own
+  // bounded queue (oldest frames dropped, counted; the kernel's buffers absorb ~200 KB here, so
+  // the count may be 0 — the queue itself is tested in test_net). It is still connected.
+  const std::string metrics = http_get(p.http, "/metrics").body;
+  EXPECT_NE(metrics.find("behave_frames_dropped_total{output=\"ws\"}"), std::string::npos) << metrics;
+  EXPECT_FALSE(stalled.closed());
+  d.signal(SIGTERM);
+  EXPECT_EQ(d.wait(), 0);
+}
+
+TEST(DaemonE2E, BadMessagesGetErrorsWhileTheDaemonKeepsServing) {
+  Ports p;
+  Daemon d(config(p));
+  WsClient ws;
+  ASSERT_TRUE(ws.connect(p.http, "/v1/ingest"));
+  auto expect_error = [&](const std::string& code) {
+    const auto m = ws.read(5);
+    ASSERT_TRUE(m) << code;
+    const json j = json::parse(*m);
+    EXPECT_EQ(j["type"], "error") << j.dump();
+    EXPECT_EQ(j["code"], code) << j.dump();
+  };
+  ASSERT_TRUE(ws.send_text("{not json"));
+  expect_error("bad_json");
+  ASSERT_TRUE(ws.send_text(R"({"type":"dance"})"));
+  expect_error("unknown_type");
+  ASSERT_TRUE(ws.send_text(R"({"type":"start","sample_rate":123,"format":"s16le"})"));
+  expect_error("bad_start");
+  const std::uint8_t odd[3] = {1, 2, 3};
+  ASSERT_TRUE(ws.send_binary(odd, 3));
+  expect_error("not_started");
+  ASSERT_TRUE(ws.send_text(R"({"type":"start","sample_rate":16000,"format":"f32le","stream":"bad"})"));
+  ASSERT_EQ(json::parse(ws.read(5).value_or("{}"))["type"], "hello");
+  ASSERT_TRUE(ws.send_binary(odd, 3));
+  expect_error("bad_length");
+  const float nan[2] = {0.1f, std::nanf("")};
+  ASSERT_TRUE(ws.send_binary(nan, sizeof nan));
+  expect_error("nonfinite_samples");
+  // A subscriber that sends data is told so, and stays connected.
+  WsClient sub;
+  ASSERT_TRUE(sub.connect(p.http, "/v1/frames"));
+  (void)sub.read(5);
+  ASSERT_TRUE(sub.send_text("hello?"));
+  const json e = json::parse(sub.read(5).value_or("{}"));
+  EXPECT_EQ(e["code"], "unexpected_message");
+  // Everything still works: the stream takes good audio, health is fine.
+  std::vector<float> good(1600, 0.01f);
+  ASSERT_TRUE(ws.send_binary(good.data(), good.size() * 4));
+  ASSERT_TRUE(ws.send_text(R"({"type":"stop"})"));
+  const auto back = read_until(ws, 10, [](const json& m) { return m["type"] == "end"; });
+  ASSERT_FALSE(back.empty());
+  EXPECT_EQ(back.back()["type"], "end");
+  EXPECT_EQ(http_get(p.http, "/healthz").status, 200);
+  const std::string metrics = http_get(p.http, "/metrics").body;
+  EXPECT_NE(metrics.find("behave_ingest_errors_total{code=\"bad_json\"} 1"), std::string::npos) << metrics;
+  EXPECT_EQ(http_get(p.http, "/nowhere").status, 404);
+  d.signal(SIGTERM);
+  EXPECT_EQ(d.wait(), 0);
+}
+
+TEST(DaemonE2E, SighupWithAnInvalidFileKeepsTheRunningConfiguration) {
+  Ports p;
+  Daemon d(config(p));
+  std::ofstream(d.config_path()) << "{\"http\": {\"port\": \"eighty\"}}";
+  d.signal(SIGHUP);
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+  while (d.log().find("rejected") == std::string::npos && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  EXPECT_NE(d.log().find("rejected, the running configuration stays"), std::string::npos) << d.log();
+  EXPECT_NE(d.log().find("http.port"), std::string::npos) << d.log();
+  EXPECT_EQ(http_get(p.http, "/healthz").status, 200) << d.log();  // still serving on the old port
+  d.signal(SIGTERM);
+  EXPECT_EQ(d.wait(), 0);
+}
+
+TEST(DaemonE2E, BadConfigurationsAreRefusedAtStartWithThePath) {
+  const std::string dir = temp_dir("badcfg");
+  std::ofstream(dir + "/a.json") << R"({"ws": {"max_clients": 0}})";
+  RunResult r = run_program("behaved", {"--check-config", dir + "/a.json"});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("ws.max_clients"), std::string::npos) << r.err;
+  r = run_program("behaved", {"--config", dir + "/a.json"});
+  EXPECT_EQ(r.exit_code, 1);
+  r = run_program("behaved", {"--print-default-config"});
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_NO_THROW((void)json::parse(r.out));
+  std::ofstream(dir + "/b.json") << r.out;
+  r = run_program("behaved", {"--check-config", dir + "/b.json"});
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  fs::remove_all(dir);
+}
