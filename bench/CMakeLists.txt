@@ -16,3 +16,11 @@ target_include_directories(bench_generate SYSTEM PRIVATE ${TORCH_INCLUDE_DIRS})
 target_link_libraries(bench_generate PRIVATE behave::core_nn ${TORCH_LIBRARIES} benchmark::benchmark)
 target_compile_definitions(bench_generate PRIVATE
   BEHAVE_SAMPLE_WAV="${CMAKE_SOURCE_DIR}/models/samples/libri_sense_and_sensibility.wav")
+
+# Load driver for a running behaved: N paced UDP ingest streams with a WebSocket subscriber
+# each; latency, completeness, drops and RSS (scripts/bench_daemon.sh runs it).
+add_executable(load_streams load_streams.cpp ${CMAKE_SOURCE_DIR}/tests/net/ws_client.cpp)
+target_include_directories(load_streams PRIVATE ${CMAKE_SOURCE_DIR}/tests/net)
+target_link_libraries(load_streams PRIVATE behave::net behave::features nlohmann_json::nlohmann_json Boost::boost Threads::Threads)
+target_compile_definitions(load_streams PRIVATE
+  BEHAVE_SAMPLE_WAV="${CMAKE_SOURCE_DIR}/models/samples/libri_sense_and_sensibility.wav")

@@ -252,7 +252,14 @@ int main(int argc, char** argv) {
   std::unique_ptr<net::HttpServer> server;
   try {
     outputs.start();
-    server = outputs.make_server(started);
+    // The audio the file source will play (for the viewer's /v1/audio), decided as below.
+    std::string audio;
+    if (cfg.source.mode == config::SourceMode::file) audio = cfg.source.file.path;
+    else if (cfg.source.mode == config::SourceMode::automatic)
+      audio = !cfg.source.file.path.empty() ? cfg.source.file.path
+              : (cfg.source.mic.enabled && daemon::microphone_available()) ? std::string()
+                                                                           : cfg.source.fallback_file;
+    server = outputs.make_server(started, audio);
     server->start();
   } catch (const std::exception& e) {
     spdlog::error("{}", e.what());

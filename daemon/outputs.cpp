@@ -112,9 +112,11 @@ void Outputs::start() {
   pipeline_.add_sink(this);
 }
 
-std::unique_ptr<net::HttpServer> Outputs::make_server(std::chrono::steady_clock::time_point started) {
+std::unique_ptr<net::HttpServer> Outputs::make_server(std::chrono::steady_clock::time_point started,
+                                                      const std::string& audio_file) {
   started_ = started;
   net::HttpServerOptions o;
+  o.audio_file = audio_file;
   o.bind = cfg_.http.bind;
   o.port = static_cast<std::uint16_t>(cfg_.http.port);
   o.token = cfg_.http.resolved_token;

@@ -33,7 +33,8 @@ class Outputs : public net::ServerHandler, public Sink {
   // Binds the push outputs and the UDP ingest that are enabled (throws std::runtime_error naming
   // the interface when an enabled one cannot bind) and registers with the pipeline.
   void start();
-  std::unique_ptr<net::HttpServer> make_server(std::chrono::steady_clock::time_point started);
+  // audio_file: the file source's audio, served at /v1/audio for the viewer ("" = none).
+  std::unique_ptr<net::HttpServer> make_server(std::chrono::steady_clock::time_point started, const std::string& audio_file);
   void stop_ingest();  // UDP ingest: ends its streams
   void stop();         // push outputs; writes the Greta 25 fps CSVs
 

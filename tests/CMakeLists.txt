@@ -67,3 +67,16 @@ behave_test(test_e2e
   LABELS "e2e")
 target_include_directories(test_e2e PRIVATE net)
 add_dependencies(test_e2e behaved)
+
+# Wire protocols on loopback: UDP frames and audio ingest, Greta's ZeroMQ stream, VMC/OSC.
+behave_test(test_net
+  SOURCES net/test_sinks.cpp net/test_udp_ingest.cpp
+  LIBS behave::net behave::core behave::features spdlog::spdlog PkgConfig::ZMQ Boost::boost nlohmann_json::nlohmann_json
+  LABELS "net")
+
+# The HTTP + WebSocket server on loopback (protocols.md §2).
+behave_test(test_net_http
+  SOURCES net/test_http_server.cpp net/ws_client.cpp
+  LIBS behave::net nlohmann_json::nlohmann_json spdlog::spdlog Boost::boost
+  LABELS "net")
+target_include_directories(test_net_http PRIVATE ${CMAKE_SOURCE_DIR}/net/src ${CMAKE_CURRENT_SOURCE_DIR}/net)

@@ -707,7 +707,10 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     else if (t.path == "/metrics") route = Route::metrics;
     else if (t.path == "/v1/frames") route = Route::frames;
     else if (t.path == "/v1/ingest") route = Route::ingest;
-    else if (resolve_static(t.path, file)) route = Route::file;
+    else if (t.path == "/v1/audio" && !srv_.opt.audio_file.empty()) {
+      route = Route::file;  // the file source's audio, for the viewer's audio-visual sync
+      file = srv_.opt.audio_file;
+    } else if (resolve_static(t.path, file)) route = Route::file;
     // Log the path only: the query may carry the token.
     srv_.log->debug("http {}: {} {}", remote_, std::string(req.method_string()), t.path);
     if (route == Route::none) return write(error(http::status::not_found, req, "not_found"));

@@ -376,3 +376,54 @@ TEST(DaemonE2E, BadConfigurationsAreRefusedAtStartWithThePath) {
   EXPECT_EQ(r.exit_code, 0) << r.err;
   fs::remove_all(dir);
 }
+
+// model.md §10 invariant, end to end: the sample speech streamed through the daemon (WebSocket
+// ingest, as fast as it takes it) gives the frames of `behave generate --smoothing causal` on the
+// same file with the same bundle. The daemon pads the end of a stream with silence (protocols.md
+// §1.3) where the offline extractor stops at the last sample, so the last 20 frames (within the
+// feature look-ahead of the end, plus the smoother) are left out; everything before must agree
+// to the JSON's printed precision (3 decimals for AUs, 4 for angles): 2e-3.
+TEST(DaemonE2E, StreamingEqualsOfflineGeneration) {
+  const std::string bundle = std::string(BEHAVE_SOURCE_DIR) + "/models/default";
+  ASSERT_TRUE(fs::exists(bundle + "/manifest.json")) << "the bundled model (issue 5)";
+  const std::string dir = temp_dir("stream_offline");
+  RunResult r = run_program("behave", {"generate", kSample, "-m", bundle, "--smoothing", "causal", "--format", "jsonl", "-q",
+                                       "-o", dir + "/offline.jsonl"},
+                            300);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::vector<json> offline;
+  {
+    std::ifstream in(dir + "/offline.jsonl");
+    for (std::string l; std::getline(in, l);) {
+      const json j = json::parse(l);
+      if (j["type"] == "frame") offline.push_back(j);
+    }
+  }
+  Ports p;
+  json c = json::parse(config(p));
+  c["model"] = bundle;
+  Daemon d(c.dump());
+  WsClient ws;
+  ASSERT_TRUE(ws.connect(p.http, "/v1/ingest"));
+  ASSERT_TRUE(ws.send_text(R"({"type":"start","sample_rate":16000,"format":"s16le","stream":"file"})"));
+  ASSERT_EQ(json::parse(ws.read(5).value_or("{}"))["type"], "hello");
+  send_speech(ws, 30.0);
+  ASSERT_TRUE(ws.send_text(R"({"type":"stop"})"));
+  const auto back = read_until(ws, 60, [](const json& m) { return m["type"] == "end"; });
+  std::vector<json> live;
+  for (const auto& m : back)
+    if (m["type"] == "frame") live.push_back(m);
+  ASSERT_GT(live.size(), 700u);
+  ASSERT_GE(offline.size(), live.size() - 2);
+  double worst = 0;
+  for (std::size_t i = 0; i + 20 < live.size(); ++i) {
+    ASSERT_EQ(live[i]["seq"], offline[i]["seq"]);
+    for (const char* key : {"au", "head", "gaze", "gaze_angle"})
+      for (std::size_t k = 0; k < live[i][key].size(); ++k)
+        worst = std::max(worst, std::abs(live[i][key][k].get<double>() - offline[i][key][k].get<double>()));
+  }
+  EXPECT_LE(worst, 2e-3) << "largest difference over " << live.size() - 20 << " frames";
+  d.signal(SIGTERM);
+  EXPECT_EQ(d.wait(), 0);
+  fs::remove_all(dir);
+}

@@ -61,6 +61,7 @@ struct HttpServerOptions {
   double handshake_timeout_s = 10;          // HTTP request read + WebSocket handshake (and closing handshake)
   double shutdown_grace_s = 2;              // stop(): how long clients get to receive shutdown + close 1001
   std::string web_root;                     // directory served at GET /; "" = no viewer (GET / → 404)
+  std::string audio_file;                   // served at GET /v1/audio (the file source's audio); "" → 404
   unsigned io_threads = 1;                  // threads running the io_context
 
   // "" when valid, else a message naming key, value and range ("ws.max_clients = 0: must be 1-4096").

@@ -1,0 +1,90 @@
+#!/usr/bin/env bash
+# Reproduces models/default from scratch on a 2-core machine (about 1 h):
+#   1. real recorded speech from Debian packages (scripts/build_speech_corpus.sh),
+#   2. a behaviour track for every file from the rule-based visual-prosody teacher (behave rules),
+#   3. held-out speakers set aside as the test set (never seen in training or model choice),
+#   4. behave train (AED) on the rest, validation split by speaker,
+#   5. behave generate + behave evaluate on the held-out speakers, against the teacher, with
+#      the control conditions (GT-mismatched, mean pose),
+#   6. the bundle copied to models/default (or $DEST).
+#
+# Usage: scripts/train_default.sh            (as root, or with sudo for the packages)
+# Knobs: OUT (work dir, default build/default-model), DEST (default models/default),
+#        WIDTH (AED base width, default 32), EPOCHS (default 12), MAX_SPEAKER_MIN (minutes of
+#        speech per speaker, default 4), THREADS (LibTorch threads, default 2).
+set -euo pipefail
+export LC_ALL=C
+cd "$(dirname "$0")/.."
+
+OUT=${OUT:-build/default-model}
+DEST=${DEST:-models/default}
+WIDTH=${WIDTH:-32}
+EPOCHS=${EPOCHS:-12}
+THREADS=${THREADS:-2}
+export MAX_SPEAKER_MIN=${MAX_SPEAKER_MIN:-4}
+START=$(date +%s)
+say() { echo "train_default [$(( $(date +%s) - START ))s]: $*"; }
+
+bash scripts/setup.sh
+cmake --preset release >/dev/null
+cmake --build build --target behave
+BEHAVE=build/bin/behave
+
+say "building the speech corpus ($MAX_SPEAKER_MIN min per speaker)"
+bash scripts/build_speech_corpus.sh "$OUT/speech"
+
+# Held-out speakers: every 6th speaker_key in byte order (a voice heard in two languages, such as
+# Allison in asterisk-en and asterisk-es, is held out in both).
+rm -rf "$OUT/corpus" "$OUT/test"
+mkdir -p "$OUT/corpus" "$OUT/test/wav" "$OUT/test/teacher" "$OUT/test/raw" "$OUT/test/paper"
+awk -F'\t' 'NR > 1 { print $4 }' "$OUT/speech/sources.tsv" | sort -u | awk 'NR % 6 == 0' > "$OUT/test/speakers.txt"
+say "held-out speakers: $(tr '\n' ' ' < "$OUT/test/speakers.txt")"
+
+# Teacher tracks, one seed per file (its line number), and corpus.json with the speakers.
+say "teacher tracks (behave rules)"
+n=0
+{
+  echo '{"name": "behave-default-speech", "licence": "see LICENCES.md (CC-BY-SA-3.0, GPL-2+, and others per source)",'
+  echo ' "description": "real speech from Debian packages; behaviour from the rule-based teacher (behave rules)", "files": {'
+  first=1
+  while IFS=$'\t' read -r file source speaker key rest; do
+    [ "$file" = file ] && continue
+    n=$((n + 1))
+    name=${file%.wav}
+    if grep -qxF "$key" "$OUT/test/speakers.txt"; then
+      cp "$OUT/speech/$file" "$OUT/test/wav/$file"
+      "$BEHAVE" rules "$OUT/test/wav/$file" -o "$OUT/test/teacher/$name.csv" --seed "$n" -q
+    else
+      cp "$OUT/speech/$file" "$OUT/corpus/$file"
+      "$BEHAVE" rules "$OUT/corpus/$file" -o "$OUT/corpus/$name.csv" --seed "$n" -q
+      [ $first = 1 ] || echo ','
+      first=0
+      printf '  "%s": {"speaker": "%s"}' "$name" "$key"
+    fi
+  done < "$OUT/speech/sources.tsv"
+  echo ' }}'
+} > "$OUT/corpus/corpus.json"
+cp "$OUT/speech/LICENCES.md" "$OUT/corpus/LICENCES.md"
+say "$(ls "$OUT/corpus"/*.wav | wc -l) training files, $(ls "$OUT/test/wav"/*.wav | wc -l) test files"
+
+say "training: AED width $WIDTH, $EPOCHS epochs, $THREADS threads"
+rm -rf "$OUT/bundle"
+"$BEHAVE" train "$OUT/corpus" --model aed --width "$WIDTH" --epochs "$EPOCHS" --threads "$THREADS" --seed 1 \
+  --no-cache -o "$OUT/bundle"
+
+say "generating the held-out files"
+for w in "$OUT/test/wav"/*.wav; do
+  name=$(basename "$w" .wav)
+  "$BEHAVE" generate "$w" -m "$OUT/bundle" -o "$OUT/test/raw/$name.csv" --smoothing none -q
+  "$BEHAVE" generate "$w" -m "$OUT/bundle" -o "$OUT/test/paper/$name.csv" --smoothing paper -q
+done
+
+say "evaluating against the teacher"
+"$BEHAVE" evaluate --real "$OUT/test/teacher" --generated "raw=$OUT/test/raw" --generated "smoothed=$OUT/test/paper" \
+  --audio "$OUT/test/wav" --model "$OUT/bundle" --train-real "$OUT/corpus" -o "$OUT/report"
+
+mkdir -p "$DEST"
+cp "$OUT/bundle"/{manifest.json,generator.pt,selftest.json,loss.csv,loss.svg} "$DEST"/
+cp "$OUT/report/report.json" "$DEST/evaluation.json"
+cp "$OUT/corpus/LICENCES.md" "$DEST/CORPUS-LICENCES.md"
+say "done: $DEST ($(du -sh "$DEST" | cut -f1)); report in $OUT/report/index.html"
