@@ -241,8 +241,7 @@ int main(int argc, char** argv) {
   } else {
     spdlog::info("model: the rule-based visual-prosody teacher");
   }
-  spdlog::info("latency: announced {:.3f} s (hop {} frames, look-ahead {} frames, features and smoother)", pipeline->latency_s(),
-               popt.stitch.hop_frames, popt.stitch.lookahead_frames);
+  spdlog::info("latency: announced {:.3f} s = {}", pipeline->latency_s(), pipeline->latency_breakdown());
 
   // Outputs.
   boost::asio::io_context io;

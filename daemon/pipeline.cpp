@@ -51,12 +51,19 @@ Pipeline::Pipeline(const core::Model* model, PipelineOptions options, Metrics& m
     smoother_delay_ = probe.delay_frames();
   }
   const double feature_ms = features::Extractor().total_lookahead_ms(false);
+  char b[200];
   if (model_) {
     latency_s_ = (opt_.stitch.hop_frames + opt_.stitch.lookahead_frames + smoother_delay_) / kFps + feature_ms / 1000.0 + 0.02;
+    std::snprintf(b, sizeof b, "hop %.0f ms + model look-ahead %.0f ms + features %.0f ms + smoother %.0f ms + compute 20 ms",
+                  1000 * opt_.stitch.hop_frames / kFps, 1000 * opt_.stitch.lookahead_frames / kFps, feature_ms,
+                  1000 * smoother_delay_ / kFps);
   } else {
     core::RulesStreamer r(opt_.rules);
     latency_s_ = r.lookahead_seconds() + feature_ms / 1000.0 + 1.0 / kFps + 0.02;
+    std::snprintf(b, sizeof b, "rules look-ahead %.0f ms + features %.0f ms + one frame 33 ms + compute 20 ms",
+                  1000 * r.lookahead_seconds(), feature_ms);
   }
+  latency_breakdown_ = b;
   metrics_.set("behave_algorithmic_latency_seconds", "", latency_s_, "Announced latency D (hello.latency_s)");
 }
 

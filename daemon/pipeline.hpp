@@ -91,6 +91,8 @@ class Pipeline {
 
   // D: hop + model look-ahead + typical feature look-ahead + smoother delay + a compute margin.
   double latency_s() const { return latency_s_; }
+  // The stages behind D, e.g. "hop 300 ms + model look-ahead 0 ms + features 90 ms + smoother 100 ms + compute 20 ms".
+  const std::string& latency_breakdown() const { return latency_breakdown_; }
   std::size_t active_streams() const;
   std::string hello_json(const StreamInfo& s, bool active) const;
 
@@ -106,6 +108,7 @@ class Pipeline {
   Metrics& metrics_;
   std::vector<Sink*> sinks_;
   double latency_s_ = 0;
+  std::string latency_breakdown_;
   int smoother_delay_ = 0;
 
   mutable std::mutex mu_;  // streams_, epochs_

@@ -80,3 +80,21 @@ behave_test(test_net_http
   LIBS behave::net nlohmann_json::nlohmann_json spdlog::spdlog Boost::boost
   LABELS "net")
 target_include_directories(test_net_http PRIVATE ${CMAKE_SOURCE_DIR}/net/src ${CMAKE_CURRENT_SOURCE_DIR}/net)
+
+# The unit file's hardening: systemd-analyze's exposure score (0 = locked down, 10 = none) must
+# stay at most 2.5 (it is 1.8: MemoryDenyWriteExecute is off for oneDNN's JIT, the audio devices
+# are allowed for the microphone).
+find_program(SYSTEMD_ANALYZE systemd-analyze)
+if(SYSTEMD_ANALYZE)
+  add_test(NAME systemd.UnitExposureAtMost2_5
+           COMMAND sh -c "${SYSTEMD_ANALYZE} security --offline=yes ${CMAKE_SOURCE_DIR}/systemd/behaved.service | awk '/Overall exposure level/ { v = $(NF-2) } END { print \"exposure \" v; exit !(v != \"\" && v + 0 <= 2.5) }'")
+  set_tests_properties(systemd.UnitExposureAtMost2_5 PROPERTIES LABELS "cli")
+endif()
+
+# The live viewer in headless Chromium, driven over the DevTools protocol, against the real daemon.
+behave_test(test_viewer
+  SOURCES e2e/test_viewer.cpp net/ws_client.cpp
+  LIBS nlohmann_json::nlohmann_json Boost::boost
+  LABELS "e2e")
+target_include_directories(test_viewer PRIVATE net)
+add_dependencies(test_viewer behaved)

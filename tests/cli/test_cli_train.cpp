@@ -3,6 +3,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 
 #include <nlohmann/json.hpp>
 
@@ -151,4 +152,36 @@ TEST_F(CliTrain, HelpTellsTheOptions) {
   EXPECT_EQ(r.exit_code, 0);
   for (const char* s : {"--model", "--epochs", "--batch", "--lr-g", "--lr-d", "--unroll", "--width", "--seed", "--resume", "--threads"})
     EXPECT_NE(r.out.find(s), std::string::npos) << s;
+}
+
+// The model the repository ships (issue 5): it loads, passes its self-test, and generates for
+// the bundled sample speech one in-range frame per 30 fps feature frame.
+TEST(BundledModel, LoadsAndGeneratesForTheSampleSpeech) {
+  const std::string bundle = std::string(BEHAVE_SOURCE_DIR) + "/models/default";
+  RunResult r = run_program("behave", {"model", "info", bundle, "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["architecture"]["name"], "aed_unet1d") << r.out.substr(0, 400);
+  const std::string dir = temp_dir("bundled");
+  r = run_program("behave", {"generate", std::string(BEHAVE_SOURCE_DIR) + "/models/samples/libri_sense_and_sensibility.wav", "-m",
+                             bundle, "-o", dir + "/out.csv", "-q"},
+                  300);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::ifstream in(dir + "/out.csv");
+  std::string line;
+  std::getline(in, line);
+  std::size_t rows = 0;
+  while (std::getline(in, line)) {
+    ++rows;
+    std::stringstream ss(line);
+    std::vector<double> f;
+    for (std::string x; std::getline(ss, x, ',');) f.push_back(std::stod(x));
+    ASSERT_EQ(f.size(), 53u);
+    for (std::size_t k = 19; k < 36; ++k) {  // AU*_r
+      ASSERT_GE(f[k], 0.0);
+      ASSERT_LE(f[k], 5.0);
+    }
+  }
+  EXPECT_EQ(rows, 740u);
+  fs::remove_all(dir);
 }

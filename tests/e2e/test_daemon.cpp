@@ -131,8 +131,16 @@ TEST(DaemonE2E, AFileSourceSubscriberGetsHelloThenFramesAt30Fps) {
   EXPECT_EQ(msgs.back()["seq"].get<std::int64_t>() - msgs.front()["seq"].get<std::int64_t>() + 1,
             static_cast<std::int64_t>(msgs.size()))
       << "no gap in seq";
-  // The viewer page and the health endpoint are served on the same port.
+  // The viewer page, its audio (the file source's WAV, for the viewer's sync) and the health
+  // endpoint are served on the same port.
   EXPECT_EQ(http_get(p.http, "/healthz").status, 200);
+  const HttpResult page = http_get(p.http, "/");
+  EXPECT_EQ(page.status, 200);
+  EXPECT_NE(page.body.find("viewer.js"), std::string::npos);
+  const HttpResult audio = http_get(p.http, "/v1/audio");
+  EXPECT_EQ(audio.status, 200);
+  EXPECT_EQ(audio.header("content-type"), "audio/wav");
+  EXPECT_EQ(audio.body.substr(0, 4), "RIFF");
   d.signal(SIGTERM);
   EXPECT_EQ(d.wait(), 0) << d.log();
   EXPECT_NE(d.log().find("stopped"), std::string::npos);
