@@ -43,8 +43,9 @@
 #      of 8-15 s; a remainder under 5 s is appended to that speaker's previous file.
 #
 # Environment knobs:
-#   MAX_SPEAKER_MIN  minutes per (source, speaker), default 15 (about 5 h in total;
-#                    about 4 min of wall time on 2 cores with a warm cache)
+#   MAX_SPEAKER_MIN  minutes of clips per (source, speaker), default 15: 2310 files, 5.9 h
+#                    (silences included), 650 MB; about 7 min on a busy 2-core machine, from
+#                    an empty cache (about 400 MB of downloads), about 5 CPU-minutes in all
 #   SOURCES          subset of "asterisk fillets drascula tuxpaint" (default: all four)
 #   JOBS             parallel conversions (default: nproc)
 #   KEEP_WORK=1      keep OUT_DIR/.work (converted clips and the intermediate lists)
@@ -292,7 +293,9 @@ log "selected $(wc -l < "$SELECTED") of $(wc -l < "$CLIPS") clips"
 # ---------------------------------------------------------------------------------------
 # Conversion to 16 kHz mono s16 WAV, in parallel (each output depends on one input only).
 # sox: -R repeatable mode and -D no dither keep the output bit-identical across runs; -G
-# lowers a clip's gain only where resampling would otherwise make it clip; -V1 shows errors.
+# lowers a clip's gain only where resampling would otherwise make it clip; -V1 shows errors;
+# `rate -h` (sox's default high quality) costs half the time of -v, for no audible difference
+# at 16 kHz.
 # A clip that cannot be decoded is dropped (reported below), it does not stop the build.
 # ---------------------------------------------------------------------------------------
 job_list() {               # job_list DECODER : "input<TAB>clips/ID.wav" for that decoder
@@ -307,12 +310,12 @@ job_list g722 > jobs-g722.tsv
 if [ -s jobs-sox.tsv ]; then
   log "converting $(wc -l < jobs-sox.tsv) Ogg Vorbis clips"
   tr '\t\n' '\0\0' < jobs-sox.tsv | xargs -0 -n 2 -P "$JOBS" sh -c \
-    'sox -V1 -R -D -G "$1" -b 16 -e signed-integer -c 1 "$2" rate -v 16000 || rm -f "$2"' sox-ogg
+    'sox -V1 -R -D -G "$1" -b 16 -e signed-integer -c 1 "$2" rate -h 16000 || rm -f "$2"' sox-ogg
 fi
 if [ -s jobs-u8.tsv ]; then
   log "converting $(wc -l < jobs-u8.tsv) raw 8-bit clips"
   tr '\t\n' '\0\0' < jobs-u8.tsv | xargs -0 -n 2 -P "$JOBS" sh -c \
-    'sox -V1 -R -D -G -t raw -r 11025 -e unsigned-integer -b 8 -c 1 "$1" -b 16 -e signed-integer -c 1 "$2" rate -v 16000 || rm -f "$2"' sox-u8
+    'sox -V1 -R -D -G -t raw -r 11025 -e unsigned-integer -b 8 -c 1 "$1" -b 16 -e signed-integer -c 1 "$2" rate -h 16000 || rm -f "$2"' sox-u8
 fi
 if [ -s jobs-g722.tsv ]; then
   # G.722 (ITU-T, 64 kbit/s, 16 kHz) is not read by sox: decode it with libspandsp, taken
@@ -364,7 +367,7 @@ failed=$(( $(wc -l < clip-files.list) - $(wc -l < clip-durs.tsv) ))
 # ---------------------------------------------------------------------------------------
 # Grouping into output utterances (see the header for the rules)
 # ---------------------------------------------------------------------------------------
-# plan.tsv: name source speaker speaker_key package n_clips original_paths sox_inputs
+# plan.tsv: name source speaker speaker_key package n_clips original_paths inputs
 awk -F '\t' -v OFS='\t' -v minout="$MIN_OUT_S" -v target="$GROUP_TARGET_S" \
     -v gmax="$GROUP_MAX_S" -v gaps="$GAPS" -v durs=clip-durs.tsv '
   BEGIN {
