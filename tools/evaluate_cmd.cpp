@@ -48,8 +48,8 @@ struct EvaluateArgs {
   std::vector<std::string> generated;
   std::size_t max_frames = 4000;
   std::uint64_t seed = 1;
-  int fgd_epochs = 40;
-  int fgd_min_steps = 600;
+  int fgd_epochs = 1;
+  int fgd_min_steps = 1500;
   bool quiet = false;
 };
 
@@ -840,10 +840,10 @@ void add_evaluate_command(CLI::App& app, int& exit_code) {
   cmd->add_option("--max-frames", a->max_frames, "Frames per set for KDE and PCA (seeded subsample)")
       ->check(CLI::Range(std::size_t{100}, std::size_t{1000000}))
       ->default_val(4000);
-  cmd->add_option("--fgd-epochs", a->fgd_epochs, "Training epochs of the FGD autoencoder (at least)")->check(CLI::Range(1, 10000))->default_val(40);
+  cmd->add_option("--fgd-epochs", a->fgd_epochs, "Training epochs of the FGD autoencoder (at least)")->check(CLI::Range(1, 10000))->default_val(1);
   cmd->add_option("--fgd-min-steps", a->fgd_min_steps, "Optimiser steps of the FGD autoencoder at least (more epochs on few windows)")
       ->check(CLI::Range(0, 1000000))
-      ->default_val(600);
+      ->default_val(1500);
   cmd->add_option("--seed", a->seed, "Seed of every random choice (subsampling, pairing, autoencoder)")->default_val(1);
   cmd->add_flag("-q,--quiet", a->quiet, "No progress and no summary");
   cmd->footer(
