@@ -410,6 +410,9 @@ TEST(DaemonE2E, StreamingEqualsOfflineGeneration) {
   Ports p;
   json c = json::parse(config(p));
   c["model"] = bundle;
+  // Unpaced ingest returns frames in bursts of hundreds: a queue that holds them all (with the
+  // default 60 the newest frames win and older ones are dropped, by design).
+  c["ws"] = {{"send_queue", 2000}};
   Daemon d(c.dump());
   WsClient ws;
   ASSERT_TRUE(ws.connect(p.http, "/v1/ingest"));
