@@ -1,9 +1,12 @@
 #include "sources.hpp"
 
+#include <fcntl.h>
 #include <portaudio.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <cstdlib>
 #include <stdexcept>
 
@@ -39,7 +42,7 @@ void FileSource::stop() {
   stop_ = true;
   if (th_.joinable()) th_.join();
   if (stream_) {
-    p_.close(*stream_, "stop");
+    p_.close(*stream_, "shutdown");  // a no-op if the file already ended the stream ("stop")
     stream_.reset();
   }
 }
@@ -95,9 +98,26 @@ std::size_t SpscRing::read(float* out, std::size_t max) {
 // ---- Microphone --------------------------------------------------------------------------------
 
 namespace {
+// PortAudio's ALSA back end prints a screen of "cannot find card" lines to stderr while it
+// enumerates devices on a machine without a sound card: silence stderr during Pa_Initialize
+// (start-up only; nothing else logs at that moment).
+PaError quiet_initialize() {
+  std::fflush(stderr);
+  const int saved = ::dup(2);
+  const int null = ::open("/dev/null", O_WRONLY | O_CLOEXEC);
+  if (saved >= 0 && null >= 0) ::dup2(null, 2);
+  const PaError e = Pa_Initialize();
+  if (saved >= 0) {
+    ::dup2(saved, 2);
+    ::close(saved);
+  }
+  if (null >= 0) ::close(null);
+  return e;
+}
+
 struct PaScope {
   bool ok;
-  PaScope() : ok(Pa_Initialize() == paNoError) {}
+  PaScope() : ok(quiet_initialize() == paNoError) {}
   ~PaScope() {
     if (ok) Pa_Terminate();
   }
@@ -216,7 +236,7 @@ void MicSource::close_device() {
 }
 
 void MicSource::start() {
-  if (Pa_Initialize() != paNoError) throw std::runtime_error("PortAudio cannot be initialised");
+  if (quiet_initialize() != paNoError) throw std::runtime_error("PortAudio cannot be initialised");
   std::string err;
   if (!open_device(err)) {
     Pa_Terminate();
@@ -271,7 +291,7 @@ void MicSource::stop() {
   if (stop_.exchange(true) || !th_.joinable()) return;  // stopped, or never started
   th_.join();
   close_device();
-  if (stream_) p_.close(*stream_, "stop");
+  if (stream_) p_.close(*stream_, "shutdown");
   Pa_Terminate();
 }
 

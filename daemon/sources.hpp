@@ -20,7 +20,7 @@ class FileSource {
   FileSource(Pipeline& p, const std::string& path, bool paced, bool loop, const std::string& stream_id = "file");
   ~FileSource();
   void start();
-  void stop();  // ends the stream ("stop") if still open
+  void stop();  // ends the stream ("shutdown") if still open
   bool finished() const { return finished_; }
 
  private:

@@ -46,7 +46,11 @@ std::string config(const Ports& p, const json& extra = json::object()) {
   json c = {{"model", "rules"},
             {"http", {{"port", p.http}, {"web_root", "web"}}},
             {"greta", {{"zmq", {{"endpoint", "tcp://127.0.0.1:" + std::to_string(p.zmq)}}}}},
-            {"source", {{"mode", "none"}}}};
+            {"source", {{"mode", "none"}}},
+            // Audio sent faster than real time comes back in bursts of hundreds of frames; these
+            // tests count every frame, so the per-client queue holds a burst (the stalled-client
+            // test sets its own).
+            {"ws", {{"send_queue", 2000}}}};
   c.merge_patch(extra);
   return c.dump(2);
 }
@@ -275,7 +279,7 @@ TEST(DaemonE2E, GretaZeroMqSubscriberGetsHeaderAndDataAsProtocolsSays) {
 
 TEST(DaemonE2E, AStalledSubscriberDoesNotDelayAFastOne) {
   Ports p;
-  Daemon d(config(p, {{"ws", {{"send_queue", 20}}}}));
+  Daemon d(config(p, {{"ws", {{"send_queue", 60}}}}));
   WsClient stalled, fast;
   ASSERT_TRUE(stalled.connect(p.http, "/v1/frames?stream=long", {}, 5, 4096)) << stalled.error();
   ASSERT_TRUE(fast.connect(p.http, "/v1/frames?stream=long")) << fast.error();
