@@ -19,7 +19,12 @@ target_compile_definitions(bench_generate PRIVATE
 
 # Load driver for a running behaved: N paced UDP ingest streams with a WebSocket subscriber
 # each; latency, completeness, drops and RSS (scripts/bench_daemon.sh runs it).
-add_executable(load_streams load_streams.cpp ${CMAKE_SOURCE_DIR}/tests/net/ws_client.cpp)
+if(TARGET behave_ws_client)  # the tests' client library, compiled once
+  add_executable(load_streams load_streams.cpp)
+  target_link_libraries(load_streams PRIVATE behave_ws_client)
+else()
+  add_executable(load_streams load_streams.cpp ${CMAKE_SOURCE_DIR}/tests/net/ws_client.cpp)
+endif()
 target_include_directories(load_streams PRIVATE ${CMAKE_SOURCE_DIR}/tests/net)
 target_link_libraries(load_streams PRIVATE behave::net behave::features nlohmann_json::nlohmann_json Boost::boost Threads::Threads)
 target_compile_definitions(load_streams PRIVATE

@@ -60,10 +60,15 @@ behave_test(test_cli
   LABELS "cli")
 add_dependencies(test_cli behave)
 
+# A blocking Beast HTTP/WebSocket client for the tests (compiled once: Beast is slow to compile).
+add_library(behave_ws_client STATIC net/ws_client.cpp)
+target_include_directories(behave_ws_client PUBLIC net)
+target_link_libraries(behave_ws_client PUBLIC behave_defaults Boost::boost Threads::Threads)
+
 # The real behaved on loopback (WebSocket, UDP, ZeroMQ, signals).
 behave_test(test_e2e
-  SOURCES e2e/test_daemon.cpp net/ws_client.cpp
-  LIBS behave::net behave::core behave::features nlohmann_json::nlohmann_json PkgConfig::ZMQ Boost::boost
+  SOURCES e2e/test_daemon.cpp
+  LIBS behave_ws_client behave::net behave::core behave::features nlohmann_json::nlohmann_json PkgConfig::ZMQ Boost::boost
   LABELS "e2e")
 target_include_directories(test_e2e PRIVATE net)
 add_dependencies(test_e2e behaved)
@@ -76,8 +81,8 @@ behave_test(test_net
 
 # The HTTP + WebSocket server on loopback (protocols.md §2).
 behave_test(test_net_http
-  SOURCES net/test_http_server.cpp net/ws_client.cpp
-  LIBS behave::net nlohmann_json::nlohmann_json spdlog::spdlog Boost::boost
+  SOURCES net/test_http_server.cpp
+  LIBS behave_ws_client behave::net nlohmann_json::nlohmann_json spdlog::spdlog Boost::boost
   LABELS "net")
 target_include_directories(test_net_http PRIVATE ${CMAKE_SOURCE_DIR}/net/src ${CMAKE_CURRENT_SOURCE_DIR}/net)
 
@@ -93,8 +98,8 @@ endif()
 
 # The live viewer in headless Chromium, driven over the DevTools protocol, against the real daemon.
 behave_test(test_viewer
-  SOURCES e2e/test_viewer.cpp net/ws_client.cpp
-  LIBS nlohmann_json::nlohmann_json Boost::boost
+  SOURCES e2e/test_viewer.cpp
+  LIBS behave_ws_client nlohmann_json::nlohmann_json Boost::boost
   LABELS "e2e")
 target_include_directories(test_viewer PRIVATE net)
 add_dependencies(test_viewer behaved)
