@@ -629,6 +629,22 @@ int run_evaluate(const EvaluateArgs& a) {
       }
       say("audio: loudness of " + std::to_string(in.loudness.size()) + " file(s)");
     }
+    // Every generated set is read and checked before anything long runs (the FGD training).
+    std::vector<Condition> model_conds;
+    std::set<std::string> labels = {"GT", "GT-mismatched", "mean pose"};
+    for (const auto& g : a.generated) {
+      std::string label, path = g;
+      const auto eq = g.find('=');
+      if (eq != std::string::npos && eq > 0) {
+        label = g.substr(0, eq);
+        path = g.substr(eq + 1);
+      } else {
+        label = fs::path(g).filename().string();
+        if (label.empty()) label = fs::path(g).parent_path().filename().string();
+      }
+      if (!labels.insert(label).second) throw EvalError("--generated: two conditions are called " + label + "; name them NAME=PATH");
+      model_conds.push_back(model_condition(in, label, path));
+    }
     if (!a.train_real.empty())
       for (const auto& p : list_csvs(a.train_real, "--train-real")) in.train_real.push_back(to_sequence(read_track(p, "--train-real")));
     make_halves(in);
@@ -731,20 +747,7 @@ int run_evaluate(const EvaluateArgs& a) {
     conds.push_back(gt_condition(in));
     conds.push_back(mismatched_condition(in, a.seed, pairing));
     conds.push_back(mean_pose_condition(in));
-    std::set<std::string> labels = {"GT", "GT-mismatched", "mean pose"};
-    for (const auto& g : a.generated) {
-      std::string label, path = g;
-      const auto eq = g.find('=');
-      if (eq != std::string::npos && eq > 0) {
-        label = g.substr(0, eq);
-        path = g.substr(eq + 1);
-      } else {
-        label = fs::path(g).filename().string();
-        if (label.empty()) label = fs::path(g).parent_path().filename().string();
-      }
-      if (!labels.insert(label).second) throw EvalError("--generated: two conditions are called " + label + "; name them NAME=PATH");
-      conds.push_back(model_condition(in, label, path));
-    }
+    for (auto& c : model_conds) conds.push_back(std::move(c));
     for (std::size_t i = 0; i < conds.size(); ++i) {
       say("condition " + std::to_string(i + 1) + "/" + std::to_string(conds.size()) + ": " + conds[i].name);
       compute_metrics(conds[i], ctx, plots);

@@ -240,7 +240,7 @@ TEST_F(CliEvaluate, BadInputGetsAnErrorNamingTheFileAndTheProblem) {
   auto lines = lines_of(dir_ + "/copy/utt0.gen.csv");
   fs::create_directories(dir_ + "/bad_short");
   write_lines(dir_ + "/bad_short/one.csv", std::vector<std::string>(lines.begin(), lines.begin() + 101));
-  r = run_program("behave", {"evaluate", "--real", dir_ + "/bad_short/one.csv", "--generated", dir_ + "/bad_short/one.csv", "-q",
+  r = run_program("behave", {"evaluate", "--real", dir_ + "/bad_short/one.csv", "--generated", dir_ + "/bad_short/one.csv", "--fgd-min-steps", "0", "-q",
                              "-o", dir_ + "/bad_report_short"});
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.err.find("shorter than one 120-frame window"), std::string::npos) << r.err;
@@ -255,7 +255,7 @@ TEST_F(CliEvaluate, BadInputGetsAnErrorNamingTheFileAndTheProblem) {
   }
   fs::create_directories(dir_ + "/bad_channels");
   write_lines(dir_ + "/bad_channels/utt0.csv", lines);
-  r = run_program("behave", {"evaluate", "--real", dir_ + "/real/utt0.csv", "--generated", dir_ + "/bad_channels/utt0.csv", "-q",
+  r = run_program("behave", {"evaluate", "--real", dir_ + "/real/utt0.csv", "--generated", dir_ + "/bad_channels/utt0.csv", "--fgd-min-steps", "0", "-q",
                              "-o", dir_ + "/bad_report_channels"});
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.err.find("missing column AU12_r"), std::string::npos) << head[27] << ": " << r.err;
