@@ -6,7 +6,7 @@
 // digital silence. rules_behaviour() is this streamer run over the sequence plus finish(), so the
 // offline and live outputs agree by construction.
 //
-// Statistics. "BS" below cites /work/shared/docs/behaviour-statistics.md (figures of real
+// Statistics. "BS" below cites shared/docs/behaviour-statistics.md (the design documents) (figures of real
 // OpenFace 2.x recordings): "BS pooled <channel>" is a row of the pooled table (mean, std,
 // velocity std /s, acf ranges), "BS head/gaze per source" the degrees table, "BS blinks" the
 // blink table. acf_half values are the median of the three recordings longer than 20 s
@@ -324,7 +324,7 @@ constexpr double kAvertMedianS = 1.2;
 constexpr double kReturnMaxDelayS = 0.2;
 constexpr double kAvertAmpMedianDeg = 8.0;
 constexpr double kSidePreferenceP = 0.65;
-constexpr double kRefixMedianS = 0.5;
+constexpr double kRefixationMedianS = 0.5;
 constexpr double kRefixMutualXDeg = 1.8, kRefixMutualYDeg = 3.0, kRefixAvertDeg = 2.0;
 constexpr double kSaccadeBaseS = 0.021, kSaccadePerDegS = 0.0022;
 constexpr double kFixDriftDeg = 0.3, kFixDriftT1S = 0.4, kFixDriftT2S = 0.05;
@@ -622,7 +622,7 @@ RulesStreamer::Impl::Impl(const RulesOptions& opt)
   artic_lips = Smooth2(0.0, kArticNoise, kArticNoiseTauS, 0.0, dt, rng_mouth);
   for (auto& f : fix_drift) f = Smooth2(0.0, kFixDriftDeg * kDeg, kFixDriftT1S, kFixDriftT2S, dt, rng_gaze);
   side_pref = rng_gaze.chance(0.5) ? 1 : -1;
-  next_refix = rng_gaze.lognormal(kRefixMedianS, 0.5);
+  next_refix = rng_gaze.lognormal(kRefixationMedianS, 0.5);
   // Spontaneous blink clock.
   blink_clock = 0;
   blink_target = rng_blink.uniform(0.0, 2.0);  // first blink somewhere in the first seconds
@@ -717,18 +717,18 @@ void RulesStreamer::Impl::gaze_step(double t, bool utter_start, bool pause_onset
     }
     averted = true;
     avert_until = t + clampd(g.lognormal(kAvertMedianS, 0.5), 0.4, 4.0);
-    next_refix = t + clampd(g.lognormal(kRefixMedianS, 0.5), 0.25, 3.0);
+    next_refix = t + clampd(g.lognormal(kRefixationMedianS, 0.5), 0.25, 3.0);
     start_saccade(t, avert_cx, avert_cy);
   } else if (averted && t >= pending_return_t) {
     pending_return_t = kInf;
     averted = false;
     avert_until = kInf;
     mutual_since = t;
-    next_refix = t + clampd(g.lognormal(kRefixMedianS, 0.5), 0.25, 3.0);
+    next_refix = t + clampd(g.lognormal(kRefixationMedianS, 0.5), 0.25, 3.0);
     const double sx = kRefixMutualXDeg * kDeg * o.gaze_gain, sy = kRefixMutualYDeg * kDeg * o.gaze_gain;
     start_saccade(t, sx * g.normal(), sy * g.normal());
   } else if (t >= next_refix) {
-    next_refix = t + clampd(g.lognormal(kRefixMedianS, 0.5), 0.25, 3.0);
+    next_refix = t + clampd(g.lognormal(kRefixationMedianS, 0.5), 0.25, 3.0);
     const double sx = (averted ? kRefixAvertDeg : kRefixMutualXDeg) * kDeg * o.gaze_gain;
     const double sy = (averted ? kRefixAvertDeg : kRefixMutualYDeg) * kDeg * o.gaze_gain;
     const double cx = averted ? avert_cx : 0.0, cy = averted ? avert_cy : 0.0;

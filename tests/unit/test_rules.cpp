@@ -1,7 +1,7 @@
 // Tests of the rule-based visual prosody teacher (core/rules.hpp).
 //
 // The statistical bands are derived from the real OpenFace figures of
-// /work/shared/docs/behaviour-statistics.md ("BS"): see kBands below. The real speech is the
+// shared/docs/behaviour-statistics.md (the design documents) ("BS"): see kBands below. The real speech is the
 // reference recording tests/data/libri_all.wav (LibriVox read speech, 24.7 s), the bundled sample
 // models/samples/libri_sense_and_sensibility.wav, and tests/data/espeak_set.wav (synthetic
 // speech, 21.8 s) as a differently voiced third input.
