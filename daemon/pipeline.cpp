@@ -267,11 +267,8 @@ void Pipeline::worker_loop() {
       if (done && !s->tail_done) {
         // Hold the last frame through the smoother's delay, as behave generate --smoothing causal does,
         // so the stream gives exactly as many frames as it had feature frames.
-        if (s->smoother && s->raw_frames > 0) {
-          core::BehaviourVec o{};
-          for (int k = 0; k < s->smoother->delay_frames(); ++k)
-            if (s->smoother->push(s->last_raw, o)) s->pending.push_back({s->next_seq++, o});
-        }
+        if (s->smoother)
+          for (const auto& f : s->smoother->flush()) s->pending.push_back({s->next_seq++, f});
         while (s->next_seq > s->raw_frames) {
           s->pending.pop_back();
           --s->next_seq;

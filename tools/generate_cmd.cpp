@@ -100,8 +100,7 @@ int run_generate(const GenerateArgs& a) {
     core::BehaviourVec o{};
     for (const auto& fr : seq)
       if (sm.push(fr, o)) out.push_back(o);
-    for (int k = 0; k < sm.delay_frames(); ++k)  // flush: hold the last frame
-      if (sm.push(seq.back(), o)) out.push_back(o);
+    for (const auto& held : sm.flush()) out.push_back(held);
     out.resize(seq.size());
     seq.swap(out);
     log.push_back("causal smoothers, aligned delay " + std::to_string(sm.delay_frames()) + " frames (content time kept)");

@@ -284,7 +284,18 @@ CausalSmoother::~CausalSmoother() = default;
 CausalSmoother::CausalSmoother(CausalSmoother&&) noexcept = default;
 CausalSmoother& CausalSmoother::operator=(CausalSmoother&&) noexcept = default;
 
+std::vector<BehaviourVec> CausalSmoother::flush() {
+  std::vector<BehaviourVec> out;
+  if (t_ == 0) return out;
+  const BehaviourVec last = last_in_;
+  BehaviourVec o{};
+  for (int k = 0; k < delay_; ++k)
+    if (push(last, o)) out.push_back(o);
+  return out;
+}
+
 bool CausalSmoother::push(const BehaviourVec& in, BehaviourVec& out) {
+  last_in_ = in;
   const std::int64_t t = t_++;
   // Live blink (§9.2): a blink decided at frame p shapes frames p − 1, p, p + 1, so the rule
   // emits frame t − 1 once frame t is known: the offline result, one frame later.

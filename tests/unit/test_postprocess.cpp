@@ -4,6 +4,7 @@
 #include <cmath>
 #include <random>
 
+#include "behave/core/channels.hpp"
 #include "behave/core/postprocess.hpp"
 
 using namespace behave::core;
@@ -136,6 +137,34 @@ TEST(CausalSmoother, SgCausalWithHalfWindowDelayEqualsOfflineSg) {
     savgol_filter(col, 11, 7);
     for (std::size_t t = 5; t + 5 < in.size(); ++t) ASSERT_NEAR(live[t][c], col[t], 1e-4) << "c " << c << " t " << t;
   }
+}
+
+// flush(): N pushes then a flush give N frames, the last ones being the last input held
+// through the delay (what a second smoother fed the held frame by hand gives); nothing before
+// the first push.
+TEST(CausalSmoother, FlushHoldsTheLastFrameThroughTheDelay) {
+  const CausalSmoothing cs = CausalSmoothing::defaults();
+  CausalSmoother a(cs), b(cs);
+  EXPECT_TRUE(CausalSmoother(cs).flush().empty());
+  ASSERT_GT(a.delay_frames(), 0);
+  std::mt19937 gen(4);
+  std::uniform_real_distribution<float> u(0.f, 1.f);
+  std::vector<BehaviourVec> in(90);
+  for (auto& f : in)
+    for (auto& v : f) v = u(gen);
+  std::vector<BehaviourVec> fa, fb;
+  BehaviourVec o;
+  for (const auto& f : in) {
+    if (a.push(f, o)) fa.push_back(o);
+    if (b.push(f, o)) fb.push_back(o);
+  }
+  for (const auto& f : a.flush()) fa.push_back(f);
+  for (int k = 0; k < b.delay_frames(); ++k)
+    if (b.push(in.back(), o)) fb.push_back(o);
+  ASSERT_EQ(fa.size(), in.size());
+  ASSERT_EQ(fb.size(), fa.size());
+  for (std::size_t t = 0; t < fa.size(); ++t)
+    for (std::size_t c = 0; c < kNumOutputs; ++c) ASSERT_EQ(fa[t][c], fb[t][c]) << "t " << t << " c " << c;
 }
 
 TEST(CausalSmoother, LiveBlinkIsTheOfflineRuleOneFrameLater) {

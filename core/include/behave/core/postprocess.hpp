@@ -94,6 +94,9 @@ class CausalSmoother {
   int delay_frames() const { return delay_; }
   // Feeds frame t; if it returns true, `out` holds frame t − delay_frames().
   bool push(const BehaviourVec& in, BehaviourVec& out);
+  // End of stream: holds the last frame pushed through the delay and returns the frames that
+  // releases, so that N pushes and a flush give N frames (none before the first push).
+  std::vector<BehaviourVec> flush();
 
  private:
   struct ChannelFilter;
@@ -106,6 +109,7 @@ class CausalSmoother {
   std::vector<float> blink_in_;                        // AU45 history for the live rule
   std::int64_t t_ = 0, last_blink_end_ = -1000000, blink_at_ = -1;
   std::vector<float> blink_out_;                       // ring of live blink values
+  BehaviourVec last_in_{};                             // for flush()
 };
 
 }  // namespace behave::core
