@@ -50,12 +50,12 @@ std::string default_cache_dir() {
 void write_history(const std::string& dir, const core::TrainResult& r, core::ModelKind kind) {
   {
     std::ofstream f(fs::path(dir) / "loss.csv");
-    f << "epoch,step,loss_g,loss_d,mse_gaze,mse_head,mse_au,val_gaze,val_head,val_au,val_mse,baseline_val_mse,seconds\n";
+    f << "epoch,step,loss_g,loss_d,mse_gaze,mse_head,mse_au,val_gaze,val_head,val_au,val_mse,baseline_val_mse,seconds,moment,val_std_ratio_min,val_std_ratio_median,val_std_ratio_max\n";
     for (const auto& e : r.history) {
       char line[512];
-      std::snprintf(line, sizeof line, "%d,%" PRId64 ",%.8g,%.8g,%.8g,%.8g,%.8g,%.8g,%.8g,%.8g,%.8g,%.8g,%.3f\n", e.epoch, e.step,
-                    e.loss_g, e.loss_d, e.mse_gaze, e.mse_head, e.mse_au, e.val_gaze, e.val_head, e.val_au, e.val_mse,
-                    r.baseline_mse, e.seconds);
+      std::snprintf(line, sizeof line, "%d,%" PRId64 ",%.8g,%.8g,%.8g,%.8g,%.8g,%.8g,%.8g,%.8g,%.8g,%.8g,%.3f,%.8g,%.6g,%.6g,%.6g\n", e.epoch,
+                    e.step, e.loss_g, e.loss_d, e.mse_gaze, e.mse_head, e.mse_au, e.val_gaze, e.val_head, e.val_au, e.val_mse,
+                    r.baseline_mse, e.seconds, e.moment, e.val_std_ratio_min, e.val_std_ratio_median, e.val_std_ratio_max);
       f << line;
     }
   }
@@ -82,6 +82,22 @@ void write_history(const std::string& dir, const core::TrainResult& r, core::Mod
   }
   mse.series = {tr, va, base, vg, vh, vau};
   std::vector<Panel> panels{mse};
+  // Output spread against the targets' on validation: a model regressing to the mean shows
+  // ratios far below 1 even while its MSE improves.
+  Panel spread{"Validation: output std / target std per channel (28 channels)", "epoch", "ratio", {}, false};
+  Series rmin{"smallest", "#d62728", {}, {}}, rmed{"median", "#1f77b4", {}, {}}, rmax{"largest", "#2ca02c", {}, {}};
+  Series one{"1 (target spread)", "#7f7f7f", {}, {}, true};
+  for (const auto& e : r.history) {
+    for (Series* q : {&rmin, &rmed, &rmax, &one}) q->x.push_back(e.epoch);
+    rmin.y.push_back(e.val_std_ratio_min);
+    rmed.y.push_back(e.val_std_ratio_median);
+    rmax.y.push_back(e.val_std_ratio_max);
+    one.y.push_back(1.0);
+  }
+  if (!r.history.empty() && r.history.back().val_std_ratio_median > 0) {
+    spread.series = {rmin, rmed, rmax, one};
+    panels.push_back(spread);
+  }
   if (kind != core::ModelKind::ed) {
     adv.series = {dl};
     panels.push_back(adv);
@@ -138,9 +154,10 @@ int run_train(TrainArgs a) {
     if (tty) std::fprintf(stderr, "\r%110s\r", "");
     char dl[32] = "-";
     if (eff.kind != core::ModelKind::ed) std::snprintf(dl, sizeof dl, "%.5f", e.loss_d);
-    std::printf("epoch %d/%d  step %" PRId64 "  train G %.5f D %s  val MSE %.5f (gaze %.5f head %.5f AU %.5f; mean predictor %.5f)  %.1f s\n",
+    std::printf("epoch %d/%d  step %" PRId64 "  train G %.5f D %s  val MSE %.5f (gaze %.5f head %.5f AU %.5f; mean predictor %.5f)"
+                "  val std/target min %.2f median %.2f max %.2f  %.1f s\n",
                 e.epoch, eff.epochs, e.step, e.loss_g, dl, e.val_mse, e.val_gaze, e.val_head, e.val_au, r.baseline_mse,
-                e.seconds);
+                e.val_std_ratio_min, e.val_std_ratio_median, e.val_std_ratio_max, e.seconds);
     std::fflush(stdout);
     fs::create_directories(a.out);
     write_history(a.out, r, eff.kind);
@@ -198,6 +215,13 @@ int run_model_info(const std::string& dir, bool json) {
         std::printf("validation  MSE %.5f (gaze %.5f, head %.5f, AU %.5f); mean predictor %.5f\n", last.value("val_mse", 0.0),
                     last.value("val_gaze", 0.0), last.value("val_head", 0.0), last.value("val_au", 0.0),
                     t.value("baseline_val_mse", 0.0));
+        if (last.contains("val_std_ratio_median"))
+          std::printf("            output std / target std per channel: min %.2f, median %.2f, max %.2f\n",
+                      last.value("val_std_ratio_min", 0.0), last.value("val_std_ratio_median", 0.0),
+                      last.value("val_std_ratio_max", 0.0));
+      }
+      if (t.value("moment_weight", 0.0) > 0) {
+        std::printf("losses      %s, moment weight %g\n", t.value("losses", std::string("?")).c_str(), t.value("moment_weight", 0.0));
       }
     }
     std::printf("created     %s, git %s%s, LibTorch %s\n", mf.created.c_str(), mf.git_revision.c_str(), mf.git_dirty ? " (modified)" : "",
@@ -233,6 +257,15 @@ void add_train_command(CLI::App& app, int& exit_code) {
       ->check(CLI::Range(4, 512))
       ->default_val(64);
   cmd->add_option("--adv-weight", a->opt.adv_weight, "AED adversarial weight w")->check(CLI::Range(0.0, 100.0))->default_val(0.1);
+  cmd->add_option("--moment-weight", a->opt.moment_weight,
+                  "AED/ED: weight of a std-matching loss (each channel's std and velocity std against the targets'); "
+                  "0 = the paper's losses. Use it, with --dropout 0, when much of the target motion cannot be "
+                  "predicted from speech, which otherwise makes the model regress to the mean")
+      ->check(CLI::Range(0.0, 100.0))
+      ->default_val(0.0);
+  cmd->add_option("--dropout", a->opt.dropout, "Dropout probability in the generator (the code's 0.4)")
+      ->check(CLI::Range(0.0, 0.95))
+      ->default_val(0.4);
   cmd->add_option("--disc-head", a->opt.disc_head, "Discriminator head: patch, time_linear or pool")
       ->check(CLI::IsMember({"patch", "time_linear", "pool"}))
       ->default_val("patch");

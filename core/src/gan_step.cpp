@@ -73,6 +73,22 @@ std::array<torch::Tensor, 3> group_mse(const torch::Tensor& pred, const torch::T
           torch::mse_loss(pred.slice(1, 11, 28), target.slice(1, 11, 28))};
 }
 
+namespace {
+// Per-channel standard deviation over batch and time; the epsilon keeps the gradient finite
+// for a constant channel.
+torch::Tensor channel_std(const torch::Tensor& t) {
+  return torch::sqrt(t.var(torch::IntArrayRef{0, 2}, /*unbiased=*/false) + 1e-8);
+}
+}  // namespace
+
+torch::Tensor moment_loss(const torch::Tensor& pred, const torch::Tensor& target) {
+  const auto T = pred.size(2);
+  const auto dp = pred.slice(2, 1, T) - pred.slice(2, 0, T - 1);
+  const auto dy = target.slice(2, 1, T) - target.slice(2, 0, T - 1);
+  const auto per_channel = (channel_std(pred) - channel_std(target)).pow(2) + (channel_std(dp) - channel_std(dy)).pow(2);
+  return per_channel.slice(0, 0, 8).mean() + per_channel.slice(0, 8, 11).mean() + per_channel.slice(0, 11, 28).mean();
+}
+
 StepRunner::StepRunner(StepConfig cfg, std::shared_ptr<nets::Generator> g, std::shared_ptr<nets::Discriminator> d,
                        torch::optim::Adam* opt_g, torch::optim::Adam* opt_d)
     : cfg_(cfg), g_(std::move(g)), d_(std::move(d)), opt_g_(opt_g), opt_d_(opt_d) {}
@@ -132,7 +148,14 @@ StepLosses StepRunner::step(const torch::Tensor& x, const torch::Tensor& y, std:
   opt_g_->zero_grad();
   const auto mse = group_mse(fake, y);
   torch::Tensor lg;
-  const auto mse_sum = mse[0] + mse[1] + mse[2];
+  auto mse_sum = mse[0] + mse[1] + mse[2];
+  if (cfg_.moment_weight > 0 && cfg_.kind != ModelKind::cgan) {
+    // On the same output as the other terms. With dropout, part of that output's spread is
+    // dropout noise, which is gone at inference: train with dropout 0 (TrainOptions).
+    const auto mom = moment_loss(fake, y);
+    out.moment = mom.item<double>();
+    mse_sum = mse_sum + cfg_.moment_weight * mom;
+  }
   if (cfg_.kind == ModelKind::ed) {
     lg = mse_sum;
   } else {

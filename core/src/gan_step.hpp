@@ -29,12 +29,14 @@ void load_optimizer(torch::optim::Optimizer& opt, const std::string& bytes);
 
 struct StepLosses {
   double g = 0, d = 0, mse_gaze = 0, mse_head = 0, mse_au = 0;
+  double moment = 0;  // the std-matching term before its weight (0 when the weight is 0)
 };
 
 struct StepConfig {
   ModelKind kind = ModelKind::aed;
   double adv_weight = 0.1;
   double cgan_l2_weight = 0.0;
+  double moment_weight = 0.0;  // AED / ED: weight of moment_loss (0: the paper's losses)
   int unroll = 0;
 };
 
@@ -59,5 +61,11 @@ class StepRunner {
 
 // MSE of each group (gaze 0–7, head 8–10, AU 11–27) of (B, 28, T) tensors.
 std::array<torch::Tensor, 3> group_mse(const torch::Tensor& pred, const torch::Tensor& target);
+
+// Std matching of (B, 28, T) tensors, grouped like group_mse: for every channel, the squared
+// difference of the standard deviations pooled over batch and time, plus the same for the
+// frame-to-frame differences (velocity); averaged within each group, summed over the groups.
+// Zero when every channel's spread and velocity spread match, whatever the timing.
+torch::Tensor moment_loss(const torch::Tensor& pred, const torch::Tensor& target);
 
 }  // namespace behave::core

@@ -84,7 +84,9 @@ struct Checkpoint {
 nlohmann::json stats_json(const EpochStats& e) {
   return {{"epoch", e.epoch},       {"step", e.step},         {"loss_g", e.loss_g},   {"loss_d", e.loss_d},
           {"mse_gaze", e.mse_gaze}, {"mse_head", e.mse_head}, {"mse_au", e.mse_au},   {"val_gaze", e.val_gaze},
-          {"val_head", e.val_head}, {"val_au", e.val_au},     {"val_mse", e.val_mse}, {"seconds", e.seconds}};
+          {"val_head", e.val_head}, {"val_au", e.val_au},     {"val_mse", e.val_mse}, {"seconds", e.seconds},
+          {"moment", e.moment},     {"val_std_ratio_min", e.val_std_ratio_min},
+          {"val_std_ratio_median", e.val_std_ratio_median}, {"val_std_ratio_max", e.val_std_ratio_max}};
 }
 
 EpochStats stats_from_json(const nlohmann::json& j) {
@@ -100,6 +102,10 @@ EpochStats stats_from_json(const nlohmann::json& j) {
   e.val_head = j.at("val_head");
   e.val_au = j.at("val_au");
   e.val_mse = j.at("val_mse");
+  e.moment = j.value("moment", 0.0);
+  e.val_std_ratio_min = j.value("val_std_ratio_min", 0.0);
+  e.val_std_ratio_median = j.value("val_std_ratio_median", 0.0);
+  e.val_std_ratio_max = j.value("val_std_ratio_max", 0.0);
   e.seconds = j.at("seconds");
   return e;
 }
@@ -114,6 +120,7 @@ nlohmann::json options_fingerprint(const TrainOptions& o, const Corpus& c) {
   return {{"model", model_kind_name(o.kind)}, {"batch", o.batch},         {"lr_g", o.lr_g},
           {"lr_d", o.lr_d},                   {"unroll", o.unroll},       {"width", o.width},
           {"adv_weight", o.adv_weight},       {"cgan_l2_weight", o.cgan_l2_weight},
+          {"moment_weight", o.moment_weight}, {"dropout", o.dropout},
           {"disc_head", o.disc_head},         {"seed", o.seed},           {"split_hash", c.split_hash}};
 }
 
@@ -156,6 +163,11 @@ TrainResult train(const Corpus& corpus, const TrainOptions& options, const Train
   if (o.kind == ModelKind::cgan) arch.hidden_size = o.width;
   else arch.base_width = o.width;
   arch.disc_head = o.disc_head;
+  arch.dropout = o.dropout;
+  if (!(o.dropout >= 0.0 && o.dropout < 1.0)) throw std::invalid_argument("dropout must be in [0, 1)");
+  if (o.moment_weight > 0 && o.dropout > 0 && cb.on_message)
+    cb.on_message("warning: std matching with dropout " + std::to_string(o.dropout) +
+                  ": in training, dropout noise supplies spread that the model lacks at inference; consider --dropout 0");
   arch.window_frames = T;
   auto g = nets::make_generator(arch);
   std::shared_ptr<nets::Discriminator> d;
@@ -205,6 +217,7 @@ TrainResult train(const Corpus& corpus, const TrainOptions& options, const Train
   sc.kind = o.kind;
   sc.adv_weight = o.adv_weight;
   sc.cgan_l2_weight = o.cgan_l2_weight;
+  sc.moment_weight = o.moment_weight;
   sc.unroll = o.unroll;
   StepRunner runner(sc, g, d, &opt_g, opt_d.get());
 
@@ -280,6 +293,7 @@ TrainResult train(const Corpus& corpus, const TrainOptions& options, const Train
       es.mse_gaze += l.mse_gaze;
       es.mse_head += l.mse_head;
       es.mse_au += l.mse_au;
+      es.moment += l.moment;
       ++batches_done_here;
       if (cb.on_batch) {
         TrainProgress p;
@@ -300,6 +314,7 @@ TrainResult train(const Corpus& corpus, const TrainOptions& options, const Train
       es.mse_gaze /= n_batches;
       es.mse_head /= n_batches;
       es.mse_au /= n_batches;
+      es.moment /= n_batches;
     }
     es.step = step;
 
@@ -309,6 +324,8 @@ TrainResult train(const Corpus& corpus, const TrainOptions& options, const Train
       torch::InferenceMode guard;
       std::array<double, 3> sum{};
       double count = 0;
+      // Per-channel first and second moments of output and targets, for the std ratio.
+      std::array<double, kNumOutputsC> ps{}, pss{}, ys{}, yss{};
       std::vector<std::size_t> vidx(corpus.val.size());
       std::iota(vidx.begin(), vidx.end(), std::size_t(0));
       for (std::size_t first = 0; first < vidx.size(); first += 64) {
@@ -317,9 +334,33 @@ TrainResult train(const Corpus& corpus, const TrainOptions& options, const Train
         gather(data, corpus.val, vidx.data() + first, n, T, x, y);
         torch::Tensor z;
         if (g->noise_size() > 0) z = torch::zeros({n, g->noise_size()});
-        const auto m = group_mse(g->forward(x, z), y);
+        const auto pred = g->forward(x, z);
+        const auto m = group_mse(pred, y);
         for (int k = 0; k < 3; ++k) sum[k] += m[k].item<double>() * n;
         count += n;
+        const auto p64 = pred.to(torch::kFloat64), y64 = y.to(torch::kFloat64);
+        const std::array<std::int64_t, 2> bt{0, 2};  // an IntArrayRef of a braced list would dangle
+        const auto a = p64.sum(bt), aa = p64.pow(2).sum(bt), b = y64.sum(bt), bb = y64.pow(2).sum(bt);
+        for (int k = 0; k < kNumOutputsC; ++k) {
+          ps[k] += a[k].item<double>();
+          pss[k] += aa[k].item<double>();
+          ys[k] += b[k].item<double>();
+          yss[k] += bb[k].item<double>();
+        }
+      }
+      const double frames = count * T;
+      std::vector<double> ratios;
+      for (int k = 0; k < kNumOutputsC; ++k) {
+        const double vp = std::max(0.0, pss[k] / frames - (ps[k] / frames) * (ps[k] / frames));
+        const double vy = std::max(0.0, yss[k] / frames - (ys[k] / frames) * (ys[k] / frames));
+        if (vy > 0) ratios.push_back(std::sqrt(vp / vy));
+      }
+      if (!ratios.empty()) {
+        std::sort(ratios.begin(), ratios.end());
+        es.val_std_ratio_min = ratios.front();
+        es.val_std_ratio_max = ratios.back();
+        es.val_std_ratio_median = ratios.size() % 2 ? ratios[ratios.size() / 2]
+                                                    : 0.5 * (ratios[ratios.size() / 2 - 1] + ratios[ratios.size() / 2]);
       }
       es.val_gaze = sum[0] / count;
       es.val_head = sum[1] / count;
@@ -390,9 +431,10 @@ TrainResult train(const Corpus& corpus, const TrainOptions& options, const Train
         {"val_windows", corpus.val.size()},
         {"windows_dropped", corpus.windows_dropped},
         {"frames_invalid", dropped}}},
-      {"losses", o.kind == ModelKind::ed ? "mse_gaze + mse_head + mse_au"
-                 : o.kind == ModelKind::aed ? "mse_gaze + mse_head + mse_au + w*bce_adv"
-                                            : "bce_adv + cgan_l2_weight*(mse_gaze + mse_head + mse_au)"},
+      {"losses", o.kind == ModelKind::cgan ? "bce_adv + cgan_l2_weight*(mse_gaze + mse_head + mse_au)"
+                 : std::string(o.kind == ModelKind::ed ? "mse_gaze + mse_head + mse_au" : "mse_gaze + mse_head + mse_au + w*bce_adv") +
+                       (o.moment_weight > 0 ? " + moment_weight*std_match" : "")},
+      {"moment_weight", o.moment_weight},
       {"adv_weight", o.adv_weight},
       {"cgan_l2_weight", o.cgan_l2_weight},
       {"optimiser", {{"name", "adam"}, {"lr_g", o.lr_g}, {"lr_d", o.lr_d}, {"betas", {0.9, 0.999}}}},

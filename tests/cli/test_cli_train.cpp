@@ -112,6 +112,36 @@ TEST_F(CliTrain, TrainsWritesTheBundleAndItsHistoryAndModelInfoReadsIt) {
   EXPECT_NE(r.err.find(out + "/generator.pt: sha256"), std::string::npos) << r.err;
 }
 
+// --moment-weight: recorded in the manifest (weight and loss formula), reported per epoch and
+// by model info; out-of-range weights are refused by the parser.
+TEST_F(CliTrain, MomentWeightIsRecordedAndReported) {
+  const std::string out = dir_ + "/moment.behave";
+  RunResult r = run_program("behave", {"train", dir_ + "/corpus", "--model", "aed", "--width", "8", "--epochs", "1", "--batch",
+                                       "8", "--val-fraction", "0.34", "-q", "--no-cache", "--moment-weight", "2.5", "-o", out},
+                            600);
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  EXPECT_NE(r.out.find("val std/target min"), std::string::npos) << r.out;
+  const auto j = nlohmann::json::parse(read(out + "/manifest.json"));
+  EXPECT_EQ(j["training"]["moment_weight"], 2.5);
+  EXPECT_NE(j["training"]["losses"].get<std::string>().find("moment_weight*std_match"), std::string::npos) << j["training"]["losses"];
+  const auto& last = j["training"]["history"].back();
+  EXPECT_GT(last["val_std_ratio_median"].get<double>(), 0.0);
+  EXPECT_LE(last["val_std_ratio_min"].get<double>(), last["val_std_ratio_median"].get<double>());
+  EXPECT_LE(last["val_std_ratio_median"].get<double>(), last["val_std_ratio_max"].get<double>());
+  EXPECT_GT(last["moment"].get<double>(), 0.0);
+  const std::string csv = read(out + "/loss.csv");
+  EXPECT_NE(csv.find("val_std_ratio_median"), std::string::npos) << csv;
+  EXPECT_NE(read(out + "/loss.svg").find("output std / target std"), std::string::npos);
+  r = run_program("behave", {"model", "info", out});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("moment weight 2.5"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("output std / target std per channel"), std::string::npos) << r.out;
+  r = run_program("behave", {"train", dir_ + "/corpus", "--moment-weight", "-1", "-o", dir_ + "/neg.behave", "-q"});
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_NE(r.err.find("moment-weight"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(dir_ + "/neg.behave"));
+}
+
 TEST_F(CliTrain, BadCorporaGetClearErrors) {
   fs::create_directories(dir_ + "/empty");
   RunResult r = run_program("behave", {"train", dir_ + "/empty", "-o", dir_ + "/x.behave", "-q", "--no-cache"});

@@ -1,6 +1,6 @@
 // Training (model.md §6): the unrolled-GAN step restores D exactly; ED and AED learn a known
 // mapping from a generated corpus; the same seed gives the same loss history; resume
-// continues exactly.
+// continues exactly; the std-matching term keeps the spread of unpredictable targets.
 #include <gtest/gtest.h>
 
 #include <torch/torch.h>
@@ -165,4 +165,76 @@ TEST(Training, ResumeRefusesAnotherConfiguration) {
     EXPECT_NE(std::string(e.what()).find("other options"), std::string::npos) << e.what();
   }
   fs::remove_all(p.out_dir);
+}
+
+// The std-matching term (gan_step.hpp moment_loss): zero when the spreads match, the analytic
+// value for a scaled copy, a finite gradient for a constant output.
+TEST(MomentLoss, ZeroForEqualSpreadsAndAnalyticForAScaledCopy) {
+  torch::manual_seed(11);
+  const auto y = torch::rand({6, 28, 120}, torch::kFloat64);
+  // Batch order and time reversal change neither pooled std nor velocity std.
+  const auto shuffled = y.flip({0}).flip({2});
+  EXPECT_NEAR(moment_loss(shuffled, y).item<double>(), 0.0, 1e-12);
+  // pred = mean + 2 (y - mean): each std doubles, so each channel adds σ² + σ_v².
+  const auto mean = y.mean(torch::IntArrayRef{0, 2}, /*keepdim=*/true);
+  const auto scaled = mean + 2.0 * (y - mean);
+  const auto sd = y.std(torch::IntArrayRef{0, 2}, /*unbiased=*/false);
+  const auto dy = y.slice(2, 1, 120) - y.slice(2, 0, 119);
+  const auto sdv = dy.std(torch::IntArrayRef{0, 2}, /*unbiased=*/false);
+  const auto per = sd.pow(2) + sdv.pow(2);
+  const double expected =
+      (per.slice(0, 0, 8).mean() + per.slice(0, 8, 11).mean() + per.slice(0, 11, 28).mean()).item<double>();
+  EXPECT_NEAR(moment_loss(scaled, y).item<double>(), expected, 1e-6 * expected);
+  // A constant output: the loss is the targets' spread and its gradient is finite.
+  auto flat = torch::full({6, 28, 120}, 0.5, torch::dtype(torch::kFloat64).requires_grad(true));
+  const auto l = moment_loss(flat, y);
+  l.backward();
+  EXPECT_GT(l.item<double>(), 0.5 * expected);
+  EXPECT_TRUE(torch::isfinite(flat.grad()).all().item<bool>());
+}
+
+// Targets that the input cannot predict: the plain MSE model regresses to the mean (output
+// std a small fraction of the targets'), the std-matched one keeps at least half the spread.
+// With weight λ the per-channel optimum of s² + λ(s − σ)² is s = λσ/(1 + λ): 0.75σ for λ = 3
+// (measured 0.71 after 400 steps; MSE only 0.013). Measured in eval mode (dropout off) on fresh
+// data, as at inference.
+namespace {
+double eval_std_ratio(double moment_weight, double dropout) {
+  torch::manual_seed(21);
+  Architecture a;
+  a.kind = ModelKind::ed;
+  a.base_width = 8;
+  a.dropout = dropout;
+  auto g = nets::make_generator(a);
+  torch::optim::Adam og(g->parameters(), torch::optim::AdamOptions(1e-3));
+  StepConfig sc;
+  sc.kind = ModelKind::ed;
+  sc.moment_weight = moment_weight;
+  StepRunner r(sc, g, nullptr, &og, nullptr);
+  std::mt19937_64 rng(3);
+  // Input and targets: independent smooth noise (9-frame moving averages of Gaussian noise).
+  auto smooth = [](int b, int c) { return 0.5 + 0.3 * torch::avg_pool1d(torch::randn({b, c, 128}), 9, 1).slice(2, 0, 120); };
+  g->train();
+  for (int step = 0; step < 400; ++step) r.step(smooth(16, 27), smooth(16, 28), rng);
+  g->eval();
+  torch::NoGradGuard ng;
+  const auto x = smooth(64, 27);
+  const auto y = smooth(64, 28);
+  const auto p = g->forward(x, {});
+  const auto ratio = p.std(torch::IntArrayRef{0, 2}, false) / y.std(torch::IntArrayRef{0, 2}, false);
+  return ratio.median().item<double>();
+}
+}  // namespace
+
+TEST(MomentLoss, KeepsTheSpreadOfTargetsTheInputCannotPredict) {
+  const double plain = eval_std_ratio(0.0, 0.0), matched = eval_std_ratio(3.0, 0.0);
+  // With dropout, the spread the term asks for comes partly from dropout noise, which eval
+  // mode removes: why the default model is trained with dropout 0.
+  const double with_dropout = eval_std_ratio(3.0, 0.4);
+  std::printf("median output std / target std, eval mode: MSE only %.3f, with std matching (3) %.3f, the same with dropout 0.4 %.3f\n",
+              plain, matched, with_dropout);
+  EXPECT_LT(plain, 0.3);
+  EXPECT_GT(matched, 0.5);
+  EXPECT_LT(matched, 1.5);
+  EXPECT_LT(with_dropout, matched);
 }

@@ -24,6 +24,11 @@ struct TrainOptions {
   int width = 64;                // AED/ED base width (the paper's 64); CGAN hidden size
   double adv_weight = 0.1;       // w
   double cgan_l2_weight = 0.0;
+  // AED / ED: weight of a std-matching term (per-channel std and velocity std of the output
+  // against the targets'; core/src/gan_step.hpp moment_loss). 0 keeps the paper's losses.
+  // Use it with dropout 0: in training, dropout noise supplies spread that inference lacks.
+  double moment_weight = 0.0;
+  double dropout = 0.4;          // AED / ED / CGAN dropout (the code's 0.4)
   std::string disc_head = "patch";
   std::uint64_t seed = 1;
   int threads = 1;               // LibTorch intra-op threads
@@ -40,6 +45,10 @@ struct EpochStats {
   double loss_g = 0, loss_d = 0; // training means over the epoch's batches
   double mse_gaze = 0, mse_head = 0, mse_au = 0;            // training, normalised units
   double val_gaze = 0, val_head = 0, val_au = 0, val_mse = 0;  // validation (eval mode)
+  double moment = 0;             // training mean of the std-matching term (0 when unweighted)
+  // Validation, eval mode: per channel, the std of the output over the std of the targets
+  // (all validation frames pooled); the smallest, the median and the largest of the 28.
+  double val_std_ratio_min = 0, val_std_ratio_median = 0, val_std_ratio_max = 0;
   double seconds = 0;
 };
 
