@@ -1,20 +1,15 @@
-# The version the programs report: the project version plus the git revision at configure time.
-set(BEHAVE_GIT_REVISION "unknown")
-set(BEHAVE_GIT_DIRTY "false")
+# The version the programs report: the project version plus the git revision, taken at build
+# time (not configure time) by cmake/WriteVersion.cmake into one generated source file.
 find_package(Git QUIET)
-if(GIT_FOUND)
-  execute_process(COMMAND ${GIT_EXECUTABLE} rev-parse --short=12 HEAD
-                  WORKING_DIRECTORY ${CMAKE_SOURCE_DIR} OUTPUT_VARIABLE _rev
-                  OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET RESULT_VARIABLE _rc)
-  if(_rc EQUAL 0 AND _rev)
-    set(BEHAVE_GIT_REVISION ${_rev})
-    execute_process(COMMAND ${GIT_EXECUTABLE} status --porcelain --untracked-files=no
-                    WORKING_DIRECTORY ${CMAKE_SOURCE_DIR} OUTPUT_VARIABLE _st ERROR_QUIET)
-    if(_st)
-      set(BEHAVE_GIT_DIRTY "true")
-    endif()
-  endif()
-endif()
-configure_file(${CMAKE_CURRENT_LIST_DIR}/version.hpp.in ${CMAKE_BINARY_DIR}/generated/behave/version.hpp @ONLY)
-add_library(behave_version INTERFACE)
-target_include_directories(behave_version INTERFACE ${CMAKE_BINARY_DIR}/generated)
+set(_behave_version_cpp ${CMAKE_BINARY_DIR}/version/behave_version.cpp)
+add_custom_target(behave_version_stamp
+  COMMAND ${CMAKE_COMMAND} -DSRC=${CMAKE_CURRENT_LIST_DIR}/version.cpp.in -DDST=${_behave_version_cpp}
+          -DSOURCE_DIR=${CMAKE_SOURCE_DIR} -DVERSION=${PROJECT_VERSION} "-DGIT=${GIT_EXECUTABLE}"
+          -P ${CMAKE_CURRENT_LIST_DIR}/WriteVersion.cmake
+  BYPRODUCTS ${_behave_version_cpp}
+  COMMENT "git revision"
+  VERBATIM)
+add_library(behave_version STATIC ${_behave_version_cpp})
+add_dependencies(behave_version behave_version_stamp)
+target_include_directories(behave_version PUBLIC ${CMAKE_CURRENT_LIST_DIR}/include)
+set_target_properties(behave_version PROPERTIES POSITION_INDEPENDENT_CODE ON)
