@@ -1,17 +1,20 @@
 #!/usr/bin/env bash
-# Reproduces models/default from scratch on a 2-core machine (about 50 min: corpus 2 min, teacher
-# tracks 12 min, training 12 epochs 20-45 min, generation and evaluation 6 min):
+# Reproduces models/default from scratch on a 2-core machine (about 35 min: corpus 2 min, teacher
+# tracks 12 min, training 12 epochs about 10 min, generation and evaluation 8 min):
 #   1. real recorded speech from Debian packages (scripts/build_speech_corpus.sh),
 #   2. a behaviour track for every file from the rule-based visual-prosody teacher (behave rules),
 #   3. held-out speakers set aside as the test set (never seen in training or model choice),
-#   4. behave train (AED) on the rest, validation split by speaker,
+#   4. behave train (AED) on the rest, validation split by speaker, with the std-matching loss and
+#      no dropout (most of the teacher's motion is random, and the plain MSE + adversarial loss
+#      regresses it to the mean; see models/default/README.md),
 #   5. behave generate + behave evaluate on the held-out speakers, against the teacher, with
 #      the control conditions (GT-mismatched, mean pose),
 #   6. the bundle copied to models/default (or $DEST).
 #
 # Usage: scripts/train_default.sh            (as root, or with sudo for the packages)
 # Knobs: OUT (work dir, default build/default-model), DEST (default models/default),
-#        WIDTH (AED base width, default 32), EPOCHS (default 12), MAX_SPEAKER_MIN (minutes of
+#        WIDTH (AED base width, default 32), EPOCHS (default 12), MOMENT_WEIGHT (std matching,
+#        default 6; 0 = the paper's losses), DROPOUT (default 0), MAX_SPEAKER_MIN (minutes of
 #        speech per speaker, default 4), THREADS (LibTorch threads, default 2).
 set -euo pipefail
 export LC_ALL=C
@@ -21,6 +24,8 @@ OUT=${OUT:-build/default-model}
 DEST=${DEST:-models/default}
 WIDTH=${WIDTH:-32}
 EPOCHS=${EPOCHS:-12}
+MOMENT_WEIGHT=${MOMENT_WEIGHT:-6}
+DROPOUT=${DROPOUT:-0}
 THREADS=${THREADS:-2}
 export MAX_SPEAKER_MIN=${MAX_SPEAKER_MIN:-4}
 START=$(date +%s)
@@ -37,7 +42,7 @@ bash scripts/build_speech_corpus.sh "$OUT/speech"
 # Held-out speakers: every 6th speaker_key in byte order (a voice heard in two languages, such as
 # Allison in asterisk-en and asterisk-es, is held out in both).
 rm -rf "$OUT/corpus" "$OUT/test"
-mkdir -p "$OUT/corpus" "$OUT/test/wav" "$OUT/test/teacher" "$OUT/test/raw" "$OUT/test/paper"
+mkdir -p "$OUT/corpus" "$OUT/test/wav" "$OUT/test/teacher" "$OUT/test/raw" "$OUT/test/paper" "$OUT/test/causal"
 awk -F'\t' 'NR > 1 { print $4 }' "$OUT/speech/sources.tsv" | sort -u | awk 'NR % 6 == 0' > "$OUT/test/speakers.txt"
 say "held-out speakers: $(tr '\n' ' ' < "$OUT/test/speakers.txt")"
 
@@ -68,20 +73,22 @@ n=0
 cp "$OUT/speech/LICENCES.md" "$OUT/corpus/LICENCES.md"
 say "$(ls "$OUT/corpus"/*.wav | wc -l) training files, $(ls "$OUT/test/wav"/*.wav | wc -l) test files"
 
-say "training: AED width $WIDTH, $EPOCHS epochs, $THREADS threads"
+say "training: AED width $WIDTH, $EPOCHS epochs, moment weight $MOMENT_WEIGHT, dropout $DROPOUT, $THREADS threads"
 rm -rf "$OUT/bundle"
 "$BEHAVE" train "$OUT/corpus" --model aed --width "$WIDTH" --epochs "$EPOCHS" --threads "$THREADS" --seed 1 \
-  --no-cache -o "$OUT/bundle"
+  --moment-weight "$MOMENT_WEIGHT" --dropout "$DROPOUT" --no-cache -o "$OUT/bundle"
 
 say "generating the held-out files"
 for w in "$OUT/test/wav"/*.wav; do
   name=$(basename "$w" .wav)
   "$BEHAVE" generate "$w" -m "$OUT/bundle" -o "$OUT/test/raw/$name.csv" --smoothing none -q
   "$BEHAVE" generate "$w" -m "$OUT/bundle" -o "$OUT/test/paper/$name.csv" --smoothing paper -q
+  "$BEHAVE" generate "$w" -m "$OUT/bundle" -o "$OUT/test/causal/$name.csv" --smoothing causal -q
 done
 
 say "evaluating against the teacher"
 "$BEHAVE" evaluate --real "$OUT/test/teacher" --generated "raw=$OUT/test/raw" --generated "smoothed=$OUT/test/paper" \
+  --generated "causal=$OUT/test/causal" \
   --audio "$OUT/test/wav" --model "$OUT/bundle" --train-real "$OUT/corpus" -o "$OUT/report"
 
 mkdir -p "$DEST"

@@ -1,6 +1,7 @@
 // `behave train` and `behave model info` as a user runs them, on a small generated corpus.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -184,18 +185,48 @@ TEST_F(CliTrain, HelpTellsTheOptions) {
     EXPECT_NE(r.out.find(s), std::string::npos) << s;
 }
 
+namespace {
+
+// The 28 behaviour channels of an OpenFace CSV written by behave (gaze 5-12, pose_R* 16-18,
+// AU*_r 19-35), one vector per channel.
+std::vector<std::vector<double>> behaviour_columns(const std::string& path) {
+  std::ifstream in(path);
+  std::string line;
+  std::getline(in, line);
+  std::vector<std::vector<double>> cols(28);
+  while (std::getline(in, line)) {
+    std::stringstream ss(line);
+    std::vector<double> f;
+    for (std::string x; std::getline(ss, x, ',');) f.push_back(std::stod(x));
+    if (f.size() != 53u) return {};
+    std::size_t c = 0;
+    for (std::size_t k = 5; k <= 35; ++k)
+      if (k < 13 || k >= 16) cols[c++].push_back(f[k]);
+  }
+  return cols;
+}
+
+double stddev(const std::vector<double>& v) {
+  double m = 0, s = 0;
+  for (double x : v) m += x;
+  m /= double(v.size());
+  for (double x : v) s += (x - m) * (x - m);
+  return std::sqrt(s / double(v.size()));
+}
+
+}  // namespace
+
 // The model the repository ships (issue 5): it loads, passes its self-test, and generates for
 // the bundled sample speech one in-range frame per 30 fps feature frame.
 TEST(BundledModel, LoadsAndGeneratesForTheSampleSpeech) {
   const std::string bundle = std::string(BEHAVE_SOURCE_DIR) + "/models/default";
+  const std::string sample = std::string(BEHAVE_SOURCE_DIR) + "/models/samples/libri_sense_and_sensibility.wav";
   RunResult r = run_program("behave", {"model", "info", bundle, "--json"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const auto j = nlohmann::json::parse(r.out);
   EXPECT_EQ(j["architecture"]["name"], "aed_unet1d") << r.out.substr(0, 400);
   const std::string dir = temp_dir("bundled");
-  r = run_program("behave", {"generate", std::string(BEHAVE_SOURCE_DIR) + "/models/samples/libri_sense_and_sensibility.wav", "-m",
-                             bundle, "-o", dir + "/out.csv", "-q"},
-                  300);
+  r = run_program("behave", {"generate", sample, "-m", bundle, "-o", dir + "/out.csv", "-q"}, 300);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   std::ifstream in(dir + "/out.csv");
   std::string line;
@@ -213,5 +244,26 @@ TEST(BundledModel, LoadsAndGeneratesForTheSampleSpeech) {
     }
   }
   EXPECT_EQ(rows, 740u);
+
+  // It moves like its teacher: on every channel, the std of its output for the sample is within
+  // [0.25, 4]x the teacher's (mean over 5 seeds). A model that regresses to the mean fails this
+  // (the previous bundle: 0.00-0.56). The band is wider than the acceptance band [0.5, 2]
+  // because this is one 25 s file; that band is checked on the held-out speakers (model card).
+  const auto model = behaviour_columns(dir + "/out.csv");
+  ASSERT_EQ(model.size(), 28u);
+  std::vector<double> teacher_std(28, 0.0);
+  for (int seed = 1; seed <= 5; ++seed) {
+    const std::string t = dir + "/teacher" + std::to_string(seed) + ".csv";
+    r = run_program("behave", {"rules", sample, "-o", t, "--seed", std::to_string(seed), "-q"}, 120);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const auto cols = behaviour_columns(t);
+    ASSERT_EQ(cols.size(), 28u);
+    for (std::size_t c = 0; c < 28; ++c) teacher_std[c] += stddev(cols[c]) / 5.0;
+  }
+  for (std::size_t c = 0; c < 28; ++c) {
+    const double ratio = stddev(model[c]) / teacher_std[c];
+    EXPECT_GE(ratio, 0.25) << "channel " << c << ": std " << stddev(model[c]) << " against the teacher's " << teacher_std[c];
+    EXPECT_LE(ratio, 4.0) << "channel " << c;
+  }
   fs::remove_all(dir);
 }
