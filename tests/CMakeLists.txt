@@ -78,6 +78,7 @@ behave_test(test_net
   SOURCES net/test_sinks.cpp net/test_udp_ingest.cpp
   LIBS behave::net behave::core behave::features spdlog::spdlog PkgConfig::ZMQ Boost::boost nlohmann_json::nlohmann_json
   LABELS "net")
+target_include_directories(test_net PRIVATE ${CMAKE_SOURCE_DIR}/net/src)
 
 # The HTTP + WebSocket server on loopback (protocols.md §2).
 behave_test(test_net_http

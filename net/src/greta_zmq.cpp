@@ -12,6 +12,7 @@
 #include <zmq.hpp>
 
 #include "behave/net/udp_frames.hpp"  // RateLimitedLog
+#include "paced_sender.hpp"
 
 namespace behave::net {
 
@@ -39,13 +40,6 @@ std::string greta_data_line(std::uint64_t frame, const std::array<float, core::k
   return core::greta_zmq_data(frame, w, c.au_c == GretaAuC::threshold);
 }
 
-namespace {
-using Clock = std::chrono::steady_clock;
-Clock::duration secs(double s) {
-  return std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(s));
-}
-}  // namespace
-
 struct GretaZmqPublisher::Impl {
   Impl(const GretaZmqConfig& c, std::shared_ptr<spdlog::logger> l) : cfg(c), log(std::move(l)), ctx(1), sock(ctx, zmq::socket_type::pub) {}
 
@@ -56,16 +50,10 @@ struct GretaZmqPublisher::Impl {
   std::string bound;
   const std::string header = core::greta_zmq_header();
 
-  std::mutex m;
-  std::condition_variable cv;
-  std::deque<std::array<float, core::kNumOutputs>> queue;
-  bool quit = false;
-  std::thread thread;
-
-  std::uint64_t frame = 0;  // publisher thread only
-  std::atomic<std::uint64_t> headers{0}, data{0}, neutral{0}, send_failed{0}, queue_dropped{0}, bad_frames{0},
-      last_frame{0};
+  std::uint64_t frame = 0;  // sender thread only
+  std::atomic<std::uint64_t> headers{0}, data{0}, neutral{0}, send_failed{0}, bad_frames{0}, last_frame{0};
   RateLimitedLog send_log, frame_log;
+  std::unique_ptr<PacedSender> sender;  // the last member: started last, destroyed first
 
   void send(const std::string& s) {
     try {
@@ -98,40 +86,6 @@ struct GretaZmqPublisher::Impl {
     last_frame = frame;
     return true;
   }
-
-  void run() {
-    const auto neutral_period = secs(1.0 / cfg.neutral_fps);
-    const auto idle_after = secs(cfg.idle_after_s);
-    const auto header_period = secs(cfg.header_interval_s);
-    const auto neutral_values = core::neutral_values();
-    auto now = Clock::now();
-    auto next_header = now + header_period;  // the first went out at bind
-    auto next_neutral = now + idle_after;
-    std::deque<std::array<float, core::kNumOutputs>> batch;
-    for (;;) {
-      {
-        std::unique_lock lk(m);
-        cv.wait_until(lk, std::min(next_header, next_neutral), [&] { return quit || !queue.empty(); });
-        if (quit) break;
-        batch.swap(queue);
-      }
-      now = Clock::now();
-      for (const auto& v : batch) send_data(v, false);
-      if (!batch.empty()) next_neutral = now + idle_after;
-      batch.clear();
-      if (now >= next_header) {
-        send_header();
-        next_header += header_period;
-        if (next_header <= now) next_header = now + header_period;  // fell behind: no burst
-      }
-      if (now >= next_neutral) {
-        send_data(neutral_values, true);
-        next_neutral += neutral_period;
-        if (next_neutral <= now) next_neutral = now + neutral_period;
-      }
-    }
-    sock.close();
-  }
 };
 
 GretaZmqPublisher::GretaZmqPublisher(const GretaZmqConfig& cfg, std::shared_ptr<spdlog::logger> log) {
@@ -148,41 +102,31 @@ GretaZmqPublisher::GretaZmqPublisher(const GretaZmqConfig& cfg, std::shared_ptr<
     throw std::runtime_error("greta.zmq.endpoint = \"" + cfg.endpoint + "\": cannot bind: " + e.what());
   }
   im.send_header();
-  im.thread = std::thread([&im] { im.run(); });
+  PacedSender::Config pc;
+  pc.queue_frames = static_cast<std::size_t>(cfg.queue_frames);
+  pc.idle_after_s = cfg.idle_after_s;
+  pc.neutral_period_s = 1.0 / cfg.neutral_fps;
+  pc.task_period_s = cfg.header_interval_s;  // the first header went out above
+  im.sender = std::make_unique<PacedSender>(
+      pc, [&im](const PacedSender::Values& v, bool is_neutral) { im.send_data(v, is_neutral); }, [&im] { im.send_header(); });
 }
 
 GretaZmqPublisher::~GretaZmqPublisher() { stop(); }
 
 const std::string& GretaZmqPublisher::endpoint() const { return impl_->bound; }
 
-void GretaZmqPublisher::push(const core::BehaviourFrame& f) {
-  auto& im = *impl_;
-  {
-    std::lock_guard lk(im.m);
-    if (im.quit) return;
-    if (im.queue.size() >= im.cfg.queue_frames) {
-      im.queue.pop_front();
-      ++im.queue_dropped;
-    }
-    im.queue.push_back(f.v);
-  }
-  im.cv.notify_one();
-}
+void GretaZmqPublisher::push(const core::BehaviourFrame& f) { impl_->sender->push(f.v); }
 
 void GretaZmqPublisher::stop() {
-  if (!impl_) return;
-  {
-    std::lock_guard lk(impl_->m);
-    impl_->quit = true;
-  }
-  impl_->cv.notify_one();
-  if (impl_->thread.joinable()) impl_->thread.join();
+  if (!impl_ || !impl_->sender) return;
+  impl_->sender->stop();
+  impl_->sock.close();  // after the join: the sender thread was its only user
 }
 
 GretaZmqCounters GretaZmqPublisher::counters() const {
   const auto& im = *impl_;
-  return {im.headers.load(),    im.data.load(),       im.neutral.load(),   im.send_failed.load(),
-          im.queue_dropped.load(), im.bad_frames.load(), im.last_frame.load()};
+  return {im.headers.load(),       im.data.load(),       im.neutral.load(),   im.send_failed.load(),
+          im.sender->dropped(), im.bad_frames.load(), im.last_frame.load()};
 }
 
 }  // namespace behave::net

@@ -17,6 +17,7 @@
 
 #include "behave/core/channels.hpp"
 #include "behave/net/udp_frames.hpp"  // parse_host_port, RateLimitedLog
+#include "paced_sender.hpp"
 
 namespace behave::net {
 
@@ -283,13 +284,6 @@ std::vector<std::vector<std::uint8_t>> vmc_datagrams(const std::vector<OscMessag
 
 // ---- Sink ----
 
-namespace {
-using Clock = std::chrono::steady_clock;
-Clock::duration secs(double s) {
-  return std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(s));
-}
-}  // namespace
-
 struct VmcSink::Impl {
   Impl(const VmcConfig& c, std::shared_ptr<spdlog::logger> l) : cfg(c), log(std::move(l)), sock(io) {}
 
@@ -299,15 +293,10 @@ struct VmcSink::Impl {
   udp::socket sock;
   udp::endpoint target;
 
-  std::mutex m;
-  std::condition_variable cv;
-  std::deque<std::array<float, core::kNumOutputs>> queue;
-  bool quit = false;
-  std::thread thread;
-
-  std::uint64_t n = 0;  // output clock, sink thread only
-  std::atomic<std::uint64_t> frames{0}, neutral{0}, datagrams{0}, send_failed{0}, queue_dropped{0}, bad_frames{0};
+  std::uint64_t n = 0;  // output clock, sender thread only
+  std::atomic<std::uint64_t> frames{0}, neutral{0}, datagrams{0}, send_failed{0}, bad_frames{0};
   RateLimitedLog send_log, frame_log;
+  std::unique_ptr<PacedSender> sender;  // the last member: started last, destroyed first
 
   void send_frame(const std::array<float, core::kNumOutputs>& v, bool is_neutral) {
     std::vector<std::vector<std::uint8_t>> dg;
@@ -331,32 +320,6 @@ struct VmcSink::Impl {
     }
     ++(is_neutral ? neutral : frames);
   }
-
-  void run() {
-    const auto period = secs(1.0 / cfg.fps), idle_after = secs(cfg.idle_after_s);
-    const auto neutral_values = core::neutral_values();
-    auto next_neutral = Clock::now() + idle_after;
-    std::deque<std::array<float, core::kNumOutputs>> batch;
-    for (;;) {
-      {
-        std::unique_lock lk(m);
-        cv.wait_until(lk, next_neutral, [&] { return quit || !queue.empty(); });
-        if (quit) break;
-        batch.swap(queue);
-      }
-      const auto now = Clock::now();
-      for (const auto& v : batch) send_frame(v, false);
-      if (!batch.empty()) next_neutral = now + idle_after;
-      batch.clear();
-      if (now >= next_neutral) {
-        send_frame(neutral_values, true);
-        next_neutral += period;
-        if (next_neutral <= now) next_neutral = now + period;
-      }
-    }
-    boost::system::error_code ec;
-    sock.close(ec);
-  }
 };
 
 VmcSink::VmcSink(const VmcConfig& cfg, std::shared_ptr<spdlog::logger> log) {
@@ -377,38 +340,28 @@ VmcSink::VmcSink(const VmcConfig& cfg, std::shared_ptr<spdlog::logger> log) {
   im.sock.open(im.target.protocol(), ec);
   if (!ec) im.sock.non_blocking(true, ec);
   if (ec) throw std::runtime_error("vmc: cannot open a UDP socket: " + ec.message());
-  im.thread = std::thread([&im] { im.run(); });
+  PacedSender::Config pc;
+  pc.queue_frames = static_cast<std::size_t>(cfg.queue_frames);
+  pc.idle_after_s = cfg.idle_after_s;
+  pc.neutral_period_s = 1.0 / cfg.fps;
+  im.sender = std::make_unique<PacedSender>(
+      pc, [&im](const PacedSender::Values& v, bool is_neutral) { im.send_frame(v, is_neutral); });
 }
 
 VmcSink::~VmcSink() { stop(); }
 
-void VmcSink::push(const core::BehaviourFrame& f) {
-  auto& im = *impl_;
-  {
-    std::lock_guard lk(im.m);
-    if (im.quit) return;
-    if (im.queue.size() >= im.cfg.queue_frames) {
-      im.queue.pop_front();
-      ++im.queue_dropped;
-    }
-    im.queue.push_back(f.v);
-  }
-  im.cv.notify_one();
-}
+void VmcSink::push(const core::BehaviourFrame& f) { impl_->sender->push(f.v); }
 
 void VmcSink::stop() {
-  if (!impl_) return;
-  {
-    std::lock_guard lk(impl_->m);
-    impl_->quit = true;
-  }
-  impl_->cv.notify_one();
-  if (impl_->thread.joinable()) impl_->thread.join();
+  if (!impl_ || !impl_->sender) return;
+  impl_->sender->stop();
+  boost::system::error_code ec;
+  impl_->sock.close(ec);  // after the join: the sender thread was its only user
 }
 
 VmcCounters VmcSink::counters() const {
   const auto& im = *impl_;
-  return {im.frames.load(), im.neutral.load(), im.datagrams.load(), im.send_failed.load(), im.queue_dropped.load(),
+  return {im.frames.load(), im.neutral.load(), im.datagrams.load(), im.send_failed.load(), im.sender->dropped(),
           im.bad_frames.load()};
 }
 

@@ -9,7 +9,10 @@
 
 #include <boost/asio/executor_work_guard.hpp>
 #include <boost/asio/io_context.hpp>
+#include <atomic>
 #include <chrono>
+#include <condition_variable>
+#include <mutex>
 #include <cmath>
 #include <cstring>
 #include <optional>
@@ -23,6 +26,7 @@
 #include "behave/net/greta_zmq.hpp"
 #include "behave/net/udp_frames.hpp"
 #include "behave/net/vmc.hpp"
+#include "paced_sender.hpp"
 
 using namespace behave;
 using namespace behave::net;
@@ -837,4 +841,76 @@ TEST(VmcSink, NeutralWhileIdleThenTheFrameOnOneOutputClock) {
   EXPECT_GE(c.neutral, 5u);
   EXPECT_EQ(c.send_failed, 0u);
   EXPECT_EQ(c.datagrams, 2 * (c.frames + c.neutral));
+}
+
+// The thread both Greta and VMC send from (net/src/paced_sender.hpp). While the send function is
+// busy, a full queue drops its oldest frames, counted; frames then go out in order; no neutral
+// frame is sent while frames keep coming, and neutral frames resume after idle_after_s.
+TEST(PacedSender, FullQueueDropsTheOldestThenSendsInOrderAndIdlesToNeutral) {
+  std::mutex m;
+  std::condition_variable cv;
+  bool release = false;
+  std::vector<std::pair<float, bool>> sent;  // (values[0], neutral)
+  PacedSender::Config cfg;
+  cfg.queue_frames = 3;
+  cfg.idle_after_s = 0.3;
+  cfg.neutral_period_s = 0.05;
+  PacedSender ps(cfg, [&](const PacedSender::Values& v, bool neutral) {
+    std::unique_lock lk(m);
+    sent.emplace_back(v[0], neutral);
+    cv.notify_all();
+    cv.wait(lk, [&] { return release; });  // the first call holds the thread until released
+  });
+  auto frame = [](float x) {
+    PacedSender::Values v{};
+    v[0] = x;
+    return v;
+  };
+  ps.push(frame(0));
+  {
+    std::unique_lock lk(m);
+    ASSERT_TRUE(cv.wait_for(lk, std::chrono::seconds(5), [&] { return !sent.empty(); }));
+  }
+  for (int k = 1; k <= 6; ++k) ps.push(frame(float(k)));  // the queue keeps 4, 5, 6
+  EXPECT_EQ(ps.dropped(), 3u);
+  {
+    std::lock_guard lk(m);
+    release = true;
+  }
+  cv.notify_all();
+  // 0, 4, 5, 6, then neutral frames once 0.3 s passed without a frame.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+  for (;;) {
+    {
+      std::lock_guard lk(m);
+      if (sent.size() >= 6) break;
+    }
+    ASSERT_LT(std::chrono::steady_clock::now(), deadline) << "neutral frames did not come";
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ps.stop();
+  ps.push(frame(9));  // ignored after stop
+  std::lock_guard lk(m);
+  ASSERT_GE(sent.size(), 6u);
+  const float expected[] = {0, 4, 5, 6};
+  for (int i = 0; i < 4; ++i) {
+    EXPECT_EQ(sent[std::size_t(i)].first, expected[i]) << i;
+    EXPECT_FALSE(sent[std::size_t(i)].second) << i;
+  }
+  for (std::size_t i = 4; i < sent.size(); ++i) EXPECT_TRUE(sent[i].second) << i;
+  EXPECT_EQ(ps.dropped(), 3u);
+}
+
+// The periodic task runs at its period with no burst after a stall.
+TEST(PacedSender, TaskRunsAtItsPeriod) {
+  std::atomic<int> tasks{0};
+  PacedSender::Config cfg;
+  cfg.idle_after_s = 10;  // no neutral frames in this test
+  cfg.task_period_s = 0.1;
+  PacedSender ps(cfg, [](const PacedSender::Values&, bool) {}, [&] { ++tasks; });
+  std::this_thread::sleep_for(std::chrono::milliseconds(550));
+  ps.stop();
+  const int n = tasks.load();
+  EXPECT_GE(n, 3);  // 5 due in 0.55 s; a loaded machine (sanitizers, parallel tests) runs some late
+  EXPECT_LE(n, 5);  // never more than were due
 }
