@@ -335,7 +335,8 @@ bool Pipeline::process(Stream& s, std::vector<std::pair<Stream*, std::uint64_t>>
     const int la = s.rules->lookahead_frames();
     for (const auto& f : s.feats) {
       const auto y = s.rules->push(f.v);
-      // The first `la` pushes return the neutral placeholder before frame 0.
+      // The rules streamer answers its first `la` pushes with neutral frames that precede
+      // frame 0 (its look-ahead filling up); they are not emitted.
       if (s.rules->frames_pushed() > static_cast<std::uint64_t>(la)) raw.emplace_back(s.rules->frames_pushed() - la - 1, y);
     }
     if (closing && !s.input_finished) {
