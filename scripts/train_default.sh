@@ -6,7 +6,8 @@
 #   3. held-out speakers set aside as the test set (never seen in training or model choice),
 #   4. behave train (AED) on the rest, validation split by speaker, with the std-matching loss and
 #      no dropout (most of the teacher's motion is random, and the plain MSE + adversarial loss
-#      regresses it to the mean; see models/default/README.md),
+#      regresses it to the mean; see models/default/README.md), then the output spread calibrated
+#      per channel on the validation split (--calibrate-spread),
 #   5. behave generate + behave evaluate on the held-out speakers, against the teacher, with
 #      the control conditions (GT-mismatched, mean pose),
 #   6. the bundle copied to models/default (or $DEST).
@@ -14,7 +15,8 @@
 # Usage: scripts/train_default.sh            (as root, or with sudo for the packages)
 # Knobs: OUT (work dir, default build/default-model), DEST (default models/default),
 #        WIDTH (AED base width, default 32), EPOCHS (default 12), MOMENT_WEIGHT (std matching,
-#        default 6; 0 = the paper's losses), DROPOUT (default 0), MAX_SPEAKER_MIN (minutes of
+#        default 6; 0 = the paper's losses), DROPOUT (default 0), CALIBRATE (1 = calibrate the
+#        output spread on validation, the default; 0 = not), MAX_SPEAKER_MIN (minutes of
 #        speech per speaker, default 4), THREADS (LibTorch threads, default 2).
 set -euo pipefail
 export LC_ALL=C
@@ -26,6 +28,7 @@ WIDTH=${WIDTH:-32}
 EPOCHS=${EPOCHS:-12}
 MOMENT_WEIGHT=${MOMENT_WEIGHT:-6}
 DROPOUT=${DROPOUT:-0}
+CALIBRATE=${CALIBRATE:-1}
 THREADS=${THREADS:-2}
 export MAX_SPEAKER_MIN=${MAX_SPEAKER_MIN:-4}
 START=$(date +%s)
@@ -73,10 +76,12 @@ n=0
 cp "$OUT/speech/LICENCES.md" "$OUT/corpus/LICENCES.md"
 say "$(ls "$OUT/corpus"/*.wav | wc -l) training files, $(ls "$OUT/test/wav"/*.wav | wc -l) test files"
 
-say "training: AED width $WIDTH, $EPOCHS epochs, moment weight $MOMENT_WEIGHT, dropout $DROPOUT, $THREADS threads"
+say "training: AED width $WIDTH, $EPOCHS epochs, moment weight $MOMENT_WEIGHT, dropout $DROPOUT, calibrate $CALIBRATE, $THREADS threads"
 rm -rf "$OUT/bundle"
+calibrate=()
+[ "$CALIBRATE" = 1 ] && calibrate=(--calibrate-spread)
 "$BEHAVE" train "$OUT/corpus" --model aed --width "$WIDTH" --epochs "$EPOCHS" --threads "$THREADS" --seed 1 \
-  --moment-weight "$MOMENT_WEIGHT" --dropout "$DROPOUT" --no-cache -o "$OUT/bundle"
+  --moment-weight "$MOMENT_WEIGHT" --dropout "$DROPOUT" "${calibrate[@]}" --no-cache -o "$OUT/bundle"
 
 say "generating the held-out files"
 for w in "$OUT/test/wav"/*.wav; do

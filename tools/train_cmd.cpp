@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cinttypes>
 #include <cmath>
 #include <cstdio>
@@ -220,6 +221,18 @@ int run_model_info(const std::string& dir, bool json) {
                       last.value("val_std_ratio_min", 0.0), last.value("val_std_ratio_median", 0.0),
                       last.value("val_std_ratio_max", 0.0));
       }
+      if (t.contains("spread_calibration") && t["spread_calibration"].is_object()) {
+        double gmin = 1e9, gmax = 0, bmin = 1e9, bmax = 0, amin = 1e9, amax = 0;
+        const nlohmann::json channels = t["spread_calibration"].value("channels", nlohmann::json::object());
+        for (const auto& ch : channels) {
+          const double gn = ch.value("gain", 1.0), b = ch.value("val_std_ratio_before", 0.0), af = ch.value("val_std_ratio_after", 0.0);
+          gmin = std::min(gmin, gn), gmax = std::max(gmax, gn);
+          bmin = std::min(bmin, b), bmax = std::max(bmax, b);
+          amin = std::min(amin, af), amax = std::max(amax, af);
+        }
+        std::printf("calibrated  output spread on validation: logit gains %.2f-%.2f; std / target std %.2f-%.2f before, %.2f-%.2f after\n",
+                    gmin, gmax, bmin, bmax, amin, amax);
+      }
       if (t.value("moment_weight", 0.0) > 0) {
         std::printf("losses      %s, moment weight %g\n", t.value("losses", std::string("?")).c_str(), t.value("moment_weight", 0.0));
       }
@@ -263,6 +276,9 @@ void add_train_command(CLI::App& app, int& exit_code) {
                   "predicted from speech, which otherwise makes the model regress to the mean")
       ->check(CLI::Range(0.0, 100.0))
       ->default_val(0.0);
+  cmd->add_flag("--calibrate-spread", a->opt.calibrate_spread,
+                "After training, scale each output channel's spread so that its std on the validation split equals the "
+                "targets' (logit gain per channel, folded into the output layer; recorded in the manifest)");
   cmd->add_option("--dropout", a->opt.dropout, "Dropout probability in the generator (the code's 0.4)")
       ->check(CLI::Range(0.0, 0.95))
       ->default_val(0.4);

@@ -5,6 +5,7 @@
 #include <ATen/core/dispatch/Dispatcher.h>
 #include <dlfcn.h>
 
+#include <cmath>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -553,6 +554,26 @@ std::shared_ptr<Generator> make_generator(const Architecture& a) {
   check_architecture(a);
   if (a.kind == ModelKind::cgan) return std::make_shared<CganGenerator>(a);
   return std::make_shared<UNetGenerator>(a);
+}
+
+void scale_output_logit(Generator& g, int channel, double gain, double centre) {
+  require(channel >= 0 && channel < 28, "nets: output channel must be in 0..27, got " + std::to_string(channel));
+  require(gain > 0 && std::isfinite(gain) && std::isfinite(centre), "nets: the logit gain must be finite and > 0");
+  torch::nn::Conv1d* out = nullptr;
+  int row = channel;
+  if (auto* u = dynamic_cast<UNetGenerator*>(&g)) {
+    const int gaze = u->arch.gaze, head = u->arch.head;
+    if (channel < gaze) out = &u->dec_gaze->out;
+    else if (channel < gaze + head) out = &u->dec_head->out, row = channel - gaze;
+    else out = &u->dec_au->out, row = channel - gaze - head;
+  } else if (auto* c = dynamic_cast<CganGenerator*>(&g)) {
+    out = &c->layers.fc_out;
+  }
+  require(out != nullptr, "nets: scale_output_logit needs a Generator from make_generator");
+  torch::NoGradGuard ng;
+  (*out)->weight[row].mul_(gain);
+  auto b = (*out)->bias[row];
+  b.mul_(gain).add_((1.0 - gain) * centre);
 }
 
 std::shared_ptr<Discriminator> make_discriminator(const Architecture& a) {

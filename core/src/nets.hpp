@@ -39,6 +39,12 @@ std::shared_ptr<Discriminator> make_discriminator(const Architecture& a);
 
 std::int64_t parameter_count(const torch::nn::Module& m);
 
+// Output channel `channel` (0–27, the §1 layout) of g: its pre-sigmoid activation u becomes
+// gain·u + (1 − gain)·centre, written into the final convolution's weights and bias (AED/ED:
+// the channel's decoder `out`; CGAN: `fc_out`). The network keeps its shape and its (0, 1)
+// range; train()'s spread calibration uses it. gain must be > 0.
+void scale_output_logit(Generator& g, int channel, double gain, double centre);
+
 // Re-enables only the Dropout layers of a module in eval mode (inference.stochastic =
 // "dropout", model.md §7 item 4); set_dropout(m, false) turns them off again.
 void set_dropout(torch::nn::Module& m, bool active);

@@ -10,6 +10,7 @@
 #include <random>
 #include <set>
 
+#include "behave/core/channels.hpp"
 #include "behave/core/manifest.hpp"
 #include "behave/core/train.hpp"
 #include "behave/version.hpp"
@@ -116,6 +117,116 @@ nlohmann::json history_json(const std::vector<EpochStats>& h) {
   return a;
 }
 
+// Runs g over `windows` in batches of 64 (z = 0 for the CGAN) and hands each batch's output
+// (B, 28, T) and targets to use(pred, y). The caller sets the mode and the guard.
+template <class F>
+void for_val_batches(nets::Generator& g, const std::vector<FileData>& data, const std::vector<Window>& windows, int T, F&& use) {
+  std::vector<std::size_t> idx(windows.size());
+  std::iota(idx.begin(), idx.end(), std::size_t(0));
+  for (std::size_t first = 0; first < idx.size(); first += 64) {
+    const int n = static_cast<int>(std::min<std::size_t>(64, idx.size() - first));
+    torch::Tensor x, y;
+    gather(data, windows, idx.data() + first, n, T, x, y);
+    torch::Tensor z;
+    if (g.noise_size() > 0) z = torch::zeros({n, g.noise_size()});
+    use(g.forward(x, z), y);
+  }
+}
+
+// Per-channel first and second moments of output and targets over all frames added (double).
+struct SpreadMoments {
+  std::array<double, kNumOutputsC> ps{}, pss{}, ys{}, yss{};
+  double frames = 0;
+
+  void add(const torch::Tensor& pred, const torch::Tensor& y) {
+    const std::array<std::int64_t, 2> bt{0, 2};  // an IntArrayRef of a braced list would dangle
+    const auto p64 = pred.to(torch::kFloat64), y64 = y.to(torch::kFloat64);
+    // One (4, 28) tensor read once, not 112 scalar reads.
+    const auto s = torch::stack({p64.sum(bt), p64.pow(2).sum(bt), y64.sum(bt), y64.pow(2).sum(bt)}).contiguous();
+    const double* v = s.data_ptr<double>();
+    for (int k = 0; k < kNumOutputsC; ++k) {
+      ps[k] += v[k];
+      pss[k] += v[kNumOutputsC + k];
+      ys[k] += v[2 * kNumOutputsC + k];
+      yss[k] += v[3 * kNumOutputsC + k];
+    }
+    frames += static_cast<double>(pred.size(0) * pred.size(2));
+  }
+  static double sd(double s, double ss, double n) { return n > 0 ? std::sqrt(std::max(0.0, ss / n - (s / n) * (s / n))) : 0.0; }
+  double output_std(int k) const { return sd(ps[k], pss[k], frames); }
+  double target_std(int k) const { return sd(ys[k], yss[k], frames); }
+  double ratio(int k) const { return target_std(k) > 0 ? output_std(k) / target_std(k) : 0.0; }
+};
+
+// TrainOptions::calibrate_spread. Per channel: the validation logits u of the output, their
+// mean ū, and the gain with std(sigmoid(ū + gain·(u − ū))) equal to the targets' std, by
+// bisection on log(gain) in [1/8, 8] (the spread grows with the gain); then folded into g.
+void calibrate_spread(nets::Generator& g, const std::vector<FileData>& data, const std::vector<Window>& val, int T,
+                      TrainResult& r) {
+  constexpr double kMinGain = 1.0 / 8.0, kMaxGain = 8.0;
+  g.eval();
+  std::vector<std::vector<float>> u(kNumOutputsC);
+  SpreadMoments before;
+  {
+    torch::InferenceMode guard;
+    for_val_batches(g, data, val, T, [&](const torch::Tensor& pred, const torch::Tensor& y) {
+      before.add(pred, y);
+      const auto lg = torch::logit(pred, 1e-6).contiguous();
+      const float* p = lg.data_ptr<float>();
+      const std::int64_t n = pred.size(0);
+      for (std::int64_t b = 0; b < n; ++b)
+        for (int k = 0; k < kNumOutputsC; ++k) {
+          const float* row = p + (b * kNumOutputsC + k) * T;
+          u[std::size_t(k)].insert(u[std::size_t(k)].end(), row, row + T);
+        }
+    });
+  }
+  r.spread_gain.assign(kNumOutputsC, 1.0);
+  r.spread_ratio_before.assign(kNumOutputsC, 0.0);
+  r.spread_ratio_after.assign(kNumOutputsC, 0.0);
+  r.gain_at_limit.clear();
+  for (int k = 0; k < kNumOutputsC; ++k) {
+    r.spread_ratio_before[std::size_t(k)] = before.ratio(k);
+    const double target = before.target_std(k);
+    const auto& v = u[std::size_t(k)];
+    if (!(target > 0) || v.empty()) continue;
+    const double centre = std::accumulate(v.begin(), v.end(), 0.0) / static_cast<double>(v.size());
+    auto spread = [&](double gain) {
+      double s = 0, ss = 0;
+      for (const float x : v) {
+        const double q = 1.0 / (1.0 + std::exp(-(centre + gain * (double(x) - centre))));
+        s += q;
+        ss += q * q;
+      }
+      return SpreadMoments::sd(s, ss, static_cast<double>(v.size()));
+    };
+    double gain;
+    if (spread(kMaxGain) <= target) {
+      gain = kMaxGain;
+      r.gain_at_limit.push_back(k);
+    } else if (spread(kMinGain) >= target) {
+      gain = kMinGain;
+      r.gain_at_limit.push_back(k);
+    } else {
+      double lo = std::log(kMinGain), hi = std::log(kMaxGain);
+      for (int it = 0; it < 40; ++it) {
+        const double mid = 0.5 * (lo + hi);
+        (spread(std::exp(mid)) < target ? lo : hi) = mid;
+      }
+      gain = std::exp(0.5 * (lo + hi));
+    }
+    r.spread_gain[std::size_t(k)] = gain;
+    nets::scale_output_logit(g, k, gain, centre);
+  }
+  // The network as it will be saved, measured again.
+  SpreadMoments after;
+  {
+    torch::InferenceMode guard;
+    for_val_batches(g, data, val, T, [&](const torch::Tensor& pred, const torch::Tensor& y) { after.add(pred, y); });
+  }
+  for (int k = 0; k < kNumOutputsC; ++k) r.spread_ratio_after[std::size_t(k)] = after.ratio(k);
+}
+
 nlohmann::json options_fingerprint(const TrainOptions& o, const Corpus& c) {
   return {{"model", model_kind_name(o.kind)}, {"batch", o.batch},         {"lr_g", o.lr_g},
           {"lr_d", o.lr_d},                   {"unroll", o.unroll},       {"width", o.width},
@@ -152,6 +263,8 @@ TrainResult train(const Corpus& corpus, const TrainOptions& options, const Train
   if (corpus.train.empty()) throw CorpusError("the corpus has no training window");
   if (options.batch < 1) throw std::invalid_argument("batch must be >= 1");
   if (options.out_dir.empty()) throw std::invalid_argument("no output directory");
+  if (options.calibrate_spread && corpus.val.empty())
+    throw CorpusError("spread calibration needs a validation split, and the corpus has none");
   const TrainOptions o = resolve_train_options(options, static_cast<std::int64_t>(corpus.train.size()));
   const int T = 120;
 
@@ -324,37 +437,17 @@ TrainResult train(const Corpus& corpus, const TrainOptions& options, const Train
       torch::InferenceMode guard;
       std::array<double, 3> sum{};
       double count = 0;
-      // Per-channel first and second moments of output and targets, for the std ratio.
-      std::array<double, kNumOutputsC> ps{}, pss{}, ys{}, yss{};
-      std::vector<std::size_t> vidx(corpus.val.size());
-      std::iota(vidx.begin(), vidx.end(), std::size_t(0));
-      for (std::size_t first = 0; first < vidx.size(); first += 64) {
-        const int n = static_cast<int>(std::min<std::size_t>(64, vidx.size() - first));
-        torch::Tensor x, y;
-        gather(data, corpus.val, vidx.data() + first, n, T, x, y);
-        torch::Tensor z;
-        if (g->noise_size() > 0) z = torch::zeros({n, g->noise_size()});
-        const auto pred = g->forward(x, z);
+      SpreadMoments mom;
+      for_val_batches(*g, data, corpus.val, T, [&](const torch::Tensor& pred, const torch::Tensor& y) {
         const auto m = group_mse(pred, y);
+        const auto n = static_cast<double>(pred.size(0));
         for (int k = 0; k < 3; ++k) sum[k] += m[k].item<double>() * n;
         count += n;
-        const auto p64 = pred.to(torch::kFloat64), y64 = y.to(torch::kFloat64);
-        const std::array<std::int64_t, 2> bt{0, 2};  // an IntArrayRef of a braced list would dangle
-        const auto a = p64.sum(bt), aa = p64.pow(2).sum(bt), b = y64.sum(bt), bb = y64.pow(2).sum(bt);
-        for (int k = 0; k < kNumOutputsC; ++k) {
-          ps[k] += a[k].item<double>();
-          pss[k] += aa[k].item<double>();
-          ys[k] += b[k].item<double>();
-          yss[k] += bb[k].item<double>();
-        }
-      }
-      const double frames = count * T;
+        mom.add(pred, y);
+      });
       std::vector<double> ratios;
-      for (int k = 0; k < kNumOutputsC; ++k) {
-        const double vp = std::max(0.0, pss[k] / frames - (ps[k] / frames) * (ps[k] / frames));
-        const double vy = std::max(0.0, yss[k] / frames - (ys[k] / frames) * (ys[k] / frames));
-        if (vy > 0) ratios.push_back(std::sqrt(vp / vy));
-      }
+      for (int k = 0; k < kNumOutputsC; ++k)
+        if (mom.target_std(k) > 0) ratios.push_back(mom.ratio(k));
       if (!ratios.empty()) {
         std::sort(ratios.begin(), ratios.end());
         es.val_std_ratio_min = ratios.front();
@@ -394,6 +487,27 @@ TrainResult train(const Corpus& corpus, const TrainOptions& options, const Train
     if (cb.on_epoch) cb.on_epoch(es, result);
   }
 
+  if (o.calibrate_spread) {
+    calibrate_spread(*g, data, corpus.val, T, result);
+    if (cb.on_message) {
+      auto range = [](const std::vector<double>& v) {
+        const auto [a, b] = std::minmax_element(v.begin(), v.end());
+        char t[64];
+        std::snprintf(t, sizeof t, "%.2f-%.2f", *a, *b);
+        return std::string(t);
+      };
+      cb.on_message("spread calibration on validation: logit gains " + range(result.spread_gain) + "; output std / target std " +
+                    range(result.spread_ratio_before) + " before, " + range(result.spread_ratio_after) + " after");
+      for (const int k : result.gain_at_limit) {
+        char t[256];
+        std::snprintf(t, sizeof t, "warning: spread calibration: %s needs a gain outside [1/8, 8]; kept %.3f (std ratio %.2f)",
+                      std::string(output_channels()[std::size_t(k)].name).c_str(), result.spread_gain[std::size_t(k)],
+                      result.spread_ratio_after[std::size_t(k)]);
+        cb.on_message(t);
+      }
+    }
+  }
+
   // The bundle.
   Manifest m = new_manifest(arch);
   for (int k = 0; k < kNumInputs; ++k) {
@@ -410,6 +524,17 @@ TrainResult train(const Corpus& corpus, const TrainOptions& options, const Train
   m.git_dirty = kGitDirty;
   m.name = model_kind_name(o.kind) + "-w" + std::to_string(o.width) + "-s" + std::to_string(o.seed);
   const nlohmann::json hist = history_json(result.history);
+  nlohmann::json spread_json;  // null when not calibrated
+  if (!result.spread_gain.empty()) {
+    nlohmann::json ch = nlohmann::json::object();
+    for (int k = 0; k < kNumOutputsC; ++k)
+      ch[std::string(output_channels()[std::size_t(k)].name)] = {{"gain", result.spread_gain[std::size_t(k)]},
+                                                               {"val_std_ratio_before", result.spread_ratio_before[std::size_t(k)]},
+                                                               {"val_std_ratio_after", result.spread_ratio_after[std::size_t(k)]}};
+    spread_json = {{"method", "per channel, on the validation frames in eval mode: the logit u becomes mean(u) + gain*(u - mean(u)), "
+                              "gain by bisection in [1/8, 8] so that the output std equals the targets'; folded into the output convolution"},
+                   {"channels", ch}};
+  }
   nlohmann::json dropped = nlohmann::json::object();
   std::array<std::int64_t, int(InvalidReason::count)> inv{};
   for (const auto& f : corpus.files)
@@ -435,6 +560,7 @@ TrainResult train(const Corpus& corpus, const TrainOptions& options, const Train
                  : std::string(o.kind == ModelKind::ed ? "mse_gaze + mse_head + mse_au" : "mse_gaze + mse_head + mse_au + w*bce_adv") +
                        (o.moment_weight > 0 ? " + moment_weight*std_match" : "")},
       {"moment_weight", o.moment_weight},
+      {"spread_calibration", spread_json},
       {"adv_weight", o.adv_weight},
       {"cgan_l2_weight", o.cgan_l2_weight},
       {"optimiser", {{"name", "adam"}, {"lr_g", o.lr_g}, {"lr_d", o.lr_d}, {"betas", {0.9, 0.999}}}},

@@ -5,8 +5,10 @@
 
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <filesystem>
 
+#include "behave/core/channels.hpp"
 #include "behave/core/corpus.hpp"
 #include "behave/core/model.hpp"
 #include "behave/core/train.hpp"
@@ -237,4 +239,128 @@ TEST(MomentLoss, KeepsTheSpreadOfTargetsTheInputCannotPredict) {
   EXPECT_GT(matched, 0.5);
   EXPECT_LT(matched, 1.5);
   EXPECT_LT(with_dropout, matched);
+}
+
+// TrainOptions::calibrate_spread. A short ED run spreads its outputs less than the targets;
+// calibrated, every channel's validation std equals the targets' (within 2 %: the bisection is
+// exact, the rest is float rounding and the logit clamp). The training is the same run (same
+// history), the manifest records the gains, and the saved bundle, reloaded and run through
+// the inference path, gives the calibrated spread (the fold into the output layer survives
+// save and load), while the uncalibrated bundle gives the uncalibrated one.
+namespace {
+// Per-channel validation output std / target std of a bundle, run through Model (normalised units).
+std::vector<double> bundle_val_std_ratio(const std::string& dir, const Corpus& c) {
+  const Model m = Model::load(dir);
+  const int T = 120, n = static_cast<int>(c.val.size());
+  std::vector<float> x(std::size_t(n) * 27 * T), p(std::size_t(n) * 28 * T), raw(std::size_t(T) * 27);
+  for (int b = 0; b < n; ++b) {
+    const auto& w = c.val[std::size_t(b)];
+    for (int t = 0; t < T; ++t)
+      std::copy_n(c.files[std::size_t(w.file)].x[std::size_t(w.start + t)].data(), 27, raw.data() + std::size_t(t) * 27);
+    m.normalise_inputs(raw.data(), T, x.data() + std::size_t(b) * 27 * T);
+  }
+  m.run_normalised(x.data(), n, T, p.data());
+  std::vector<double> r(28, 0.0);
+  for (int k = 0; k < 28; ++k) {
+    double ps = 0, pss = 0, ys = 0, yss = 0;
+    const double lo = c.output_range[std::size_t(k)].min, span = c.output_range[std::size_t(k)].max - lo;
+    for (int b = 0; b < n; ++b) {
+      const auto& w = c.val[std::size_t(b)];
+      for (int t = 0; t < T; ++t) {
+        const double q = p[(std::size_t(b) * 28 + std::size_t(k)) * T + std::size_t(t)];
+        const double y = (c.files[std::size_t(w.file)].y[std::size_t(w.start + t)][std::size_t(k)] - lo) / span;
+        ps += q, pss += q * q, ys += y, yss += y * y;
+      }
+    }
+    const double N = double(n) * T;
+    const double vy = yss / N - (ys / N) * (ys / N), vp = pss / N - (ps / N) * (ps / N);
+    r[std::size_t(k)] = vy > 0 ? std::sqrt(std::max(0.0, vp) / vy) : 0.0;
+  }
+  return r;
+}
+}  // namespace
+
+TEST(SpreadCalibration, ValidationStdMatchesTheTargetsAndTheBundleCarriesIt) {
+  TrainOptions o;
+  o.kind = ModelKind::ed;
+  o.width = 8;
+  o.epochs = 4;
+  o.batch = 16;
+  o.seed = 3;
+  o.dropout = 0;
+  o.out_dir = behave::test::temp_dir("calA");
+  const TrainResult plain = train(synth_corpus(), o);
+  TrainOptions oc = o;
+  oc.calibrate_spread = true;
+  oc.out_dir = behave::test::temp_dir("calB");
+  std::vector<std::string> messages;
+  TrainCallbacks cb;
+  cb.on_message = [&](const std::string& m) { messages.push_back(m); };
+  const TrainResult cal = train(synth_corpus(), oc, cb);
+
+  EXPECT_TRUE(plain.spread_gain.empty());
+  EXPECT_EQ(cal.history.back().val_mse, plain.history.back().val_mse) << "calibration changed the training";
+  ASSERT_EQ(cal.spread_gain.size(), 28u);
+  auto message_with = [&](const std::string& what) {
+    return std::any_of(messages.begin(), messages.end(), [&](const std::string& m) { return m.find(what) != std::string::npos; });
+  };
+  EXPECT_TRUE(message_with("spread calibration on validation"));
+  double before_min = 10, before_max = 0;
+  int varying = 0, matched = 0;
+  for (int k = 0; k < 28; ++k) {
+    const double before = cal.spread_ratio_before[std::size_t(k)], after = cal.spread_ratio_after[std::size_t(k)];
+    if (before == 0) continue;  // constant targets
+    ++varying;
+    before_min = std::min(before_min, before);
+    before_max = std::max(before_max, before);
+    const bool at_limit = std::find(cal.gain_at_limit.begin(), cal.gain_at_limit.end(), k) != cal.gain_at_limit.end();
+    if (at_limit) {
+      // Too flat to reach the target within [1/8, 8]: the nearest gain, said in a warning.
+      const double g = cal.spread_gain[std::size_t(k)];
+      EXPECT_TRUE(g == 8.0 || g == 0.125) << "channel " << k << " gain " << g;
+      EXPECT_TRUE(g == 8.0 ? after < 1.0 : after > 1.0) << "channel " << k;
+      EXPECT_TRUE(message_with(std::string(output_channels()[std::size_t(k)].name) + " needs a gain outside")) << "channel " << k;
+    } else {
+      ++matched;
+      EXPECT_NEAR(after, 1.0, 0.02) << "channel " << k;
+    }
+  }
+  std::printf("%d varying channels, %d matched, %zu at the gain limit: std ratio before %.3f-%.3f (last epoch's val min %.3f)\n",
+              varying, matched, cal.gain_at_limit.size(), before_min, before_max, cal.history.back().val_std_ratio_min);
+  EXPECT_GE(matched, 15);
+  EXPECT_LT(before_min, 0.8) << "the short run should under-spread, or the test shows nothing";
+  EXPECT_NEAR(before_min, cal.history.back().val_std_ratio_min, 1e-6);
+
+  // Through save, load and the inference path.
+  const auto r_plain = bundle_val_std_ratio(o.out_dir, synth_corpus());
+  const auto r_cal = bundle_val_std_ratio(oc.out_dir, synth_corpus());
+  for (int k = 0; k < 28; ++k) {
+    EXPECT_NEAR(r_plain[std::size_t(k)], cal.spread_ratio_before[std::size_t(k)], 2e-3) << "channel " << k;
+    EXPECT_NEAR(r_cal[std::size_t(k)], cal.spread_ratio_after[std::size_t(k)], 2e-3) << "channel " << k;
+  }
+  const auto mf = Model::load(oc.out_dir).manifest().training;
+  ASSERT_TRUE(mf.contains("spread_calibration") && mf["spread_calibration"].is_object());
+  EXPECT_DOUBLE_EQ(mf["spread_calibration"]["channels"]["AU12_r"]["gain"].get<double>(), cal.spread_gain[19]);
+  EXPECT_TRUE(Model::load(o.out_dir).manifest().training["spread_calibration"].is_null());
+  fs::remove_all(o.out_dir);
+  fs::remove_all(oc.out_dir);
+}
+
+TEST(SpreadCalibration, RefusedUpFrontWithoutAValidationSplit) {
+  Corpus c = synth_corpus();
+  c.val.clear();
+  TrainOptions o;
+  o.kind = ModelKind::ed;
+  o.width = 8;
+  o.epochs = 1;
+  o.calibrate_spread = true;
+  o.out_dir = behave::test::temp_dir("calC");
+  try {
+    train(c, o);
+    FAIL() << "calibrated without validation data";
+  } catch (const CorpusError& e) {
+    EXPECT_NE(std::string(e.what()).find("validation split"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(fs::path(o.out_dir) / "checkpoint")) << "trained before refusing";
+  fs::remove_all(o.out_dir);
 }

@@ -29,6 +29,13 @@ struct TrainOptions {
   // Use it with dropout 0: in training, dropout noise supplies spread that inference lacks.
   double moment_weight = 0.0;
   double dropout = 0.4;          // AED / ED / CGAN dropout (the code's 0.4)
+  // After the last epoch, before the bundle is written: scale each output channel's spread so
+  // that its std on the validation frames (eval mode) equals the targets'. The channel's
+  // pre-sigmoid activation u becomes ū + g·(u − ū) (ū its validation mean), folded into the
+  // final convolution, so the bundle keeps the paper's network. g is found by bisection in
+  // [1/8, 8]. Not part of training: it does not change the trajectory or the checkpoint, and
+  // --resume of a finished run only recalibrates. Needs a validation split.
+  bool calibrate_spread = false;
   std::string disc_head = "patch";
   std::uint64_t seed = 1;
   int threads = 1;               // LibTorch intra-op threads
@@ -64,6 +71,12 @@ struct TrainResult {
   // The validation MSE of predicting the training targets' per-channel mean (the baseline a
   // model must beat), per group and in total (mean of the three groups).
   double baseline_gaze = 0, baseline_head = 0, baseline_au = 0, baseline_mse = 0;
+  // TrainOptions::calibrate_spread, per channel (empty when not calibrated): the logit gain g,
+  // and the validation output std / target std before and after (the after values measured by
+  // running the calibrated network again). A channel whose targets are constant keeps g = 1
+  // and reports ratio 0. gain_at_limit: channels whose g hit 1/8 or 8.
+  std::vector<double> spread_gain, spread_ratio_before, spread_ratio_after;
+  std::vector<int> gain_at_limit;
   std::string bundle_dir;
 };
 
