@@ -227,6 +227,8 @@ void calibrate_spread(nets::Generator& g, const std::vector<FileData>& data, con
   for (int k = 0; k < kNumOutputsC; ++k) r.spread_ratio_after[std::size_t(k)] = after.ratio(k);
 }
 
+std::string first_line(const std::string& s) { return s.substr(0, s.find('\n')); }
+
 nlohmann::json options_fingerprint(const TrainOptions& o, const Corpus& c) {
   return {{"model", model_kind_name(o.kind)}, {"batch", o.batch},         {"lr_g", o.lr_g},
           {"lr_d", o.lr_d},                   {"unroll", o.unroll},       {"width", o.width},
@@ -353,17 +355,27 @@ TrainResult train(const Corpus& corpus, const TrainOptions& options, const Train
                                st.value("options", nlohmann::json()).dump() + " vs " + fingerprint.dump());
     load_module_weights(*g, (ck.dir / "generator.pt").string());
     if (d) load_module_weights(*d, (ck.dir / "discriminator.pt").string());
-    {
+    // LibTorch's errors carry a C++ backtrace: the message names the file instead.
+    auto checkpoint_part = [&](const fs::path& file, const auto& read) {
+      if (!fs::exists(file)) throw std::runtime_error(file.string() + ": missing from the checkpoint");
+      try {
+        read();
+      } catch (const c10::Error& e) {
+        throw std::runtime_error(file.string() + ": damaged checkpoint: " + first_line(e.what_without_backtrace()));
+      }
+    };
+    checkpoint_part(ck.dir / "opt_g.bin", [&] {
       std::ifstream f(ck.dir / "opt_g.bin", std::ios::binary);
       load_optimizer(opt_g, std::string(std::istreambuf_iterator<char>(f), {}));
-    }
-    if (opt_d) {
-      std::ifstream f(ck.dir / "opt_d.bin", std::ios::binary);
-      load_optimizer(*opt_d, std::string(std::istreambuf_iterator<char>(f), {}));
-    }
+    });
+    if (opt_d)
+      checkpoint_part(ck.dir / "opt_d.bin", [&] {
+        std::ifstream f(ck.dir / "opt_d.bin", std::ios::binary);
+        load_optimizer(*opt_d, std::string(std::istreambuf_iterator<char>(f), {}));
+      });
     {
       torch::Tensor rng_state;
-      torch::load(rng_state, (ck.dir / "rng.pt").string());
+      checkpoint_part(ck.dir / "rng.pt", [&] { torch::load(rng_state, (ck.dir / "rng.pt").string()); });
       // The default generator is handed out const; its state is still the process's to set.
       auto gen = at::detail::getDefaultCPUGenerator();
       gen.set_state(rng_state);

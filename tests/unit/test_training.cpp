@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <filesystem>
+#include <fstream>
 
 #include "behave/core/channels.hpp"
 #include "behave/core/corpus.hpp"
@@ -165,6 +166,37 @@ TEST(Training, ResumeRefusesAnotherConfiguration) {
     FAIL() << "resumed with another batch size";
   } catch (const std::runtime_error& e) {
     EXPECT_NE(std::string(e.what()).find("other options"), std::string::npos) << e.what();
+  }
+  fs::remove_all(p.out_dir);
+}
+
+// A damaged checkpoint part: the error names the file and carries no LibTorch backtrace.
+TEST(Training, ResumeFromADamagedCheckpointNamesTheFile) {
+  TrainOptions p;
+  p.kind = ModelKind::ed;
+  p.width = 8;
+  p.epochs = 1;
+  p.batch = 16;
+  p.out_dir = behave::test::temp_dir("damaged");
+  train(synth_corpus(), p);
+  for (const char* part : {"opt_g.bin", "rng.pt"}) {
+    const auto file = fs::path(p.out_dir) / "checkpoint" / part;
+    const auto saved = file.string() + ".saved";
+    fs::copy_file(file, saved, fs::copy_options::overwrite_existing);
+    { std::ofstream(file, std::ios::binary | std::ios::trunc) << "not an archive"; }
+    TrainOptions r = p;
+    r.epochs = 2;
+    r.resume = true;
+    try {
+      train(synth_corpus(), r);
+      ADD_FAILURE() << "resumed from a damaged " << part;
+    } catch (const std::runtime_error& e) {
+      const std::string m = e.what();
+      EXPECT_NE(m.find(file.string() + ": damaged checkpoint"), std::string::npos) << m;
+      EXPECT_EQ(m.find("frame #"), std::string::npos) << m;
+      EXPECT_EQ(m.find('\n'), std::string::npos) << m;
+    }
+    fs::rename(saved, file);
   }
   fs::remove_all(p.out_dir);
 }
