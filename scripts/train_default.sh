@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Reproduces models/default from scratch on a 2-core machine (about 35 min: corpus 2 min, teacher
-# tracks 12 min, training 12 epochs about 10 min, generation and evaluation 8 min):
+# Reproduces models/default from scratch on a 2-core machine (about 30 min: corpus 1.5 min, teacher
+# tracks 9 min, training 12 epochs about 14 min, generation and evaluation 6 min):
 #   1. real recorded speech from Debian packages (scripts/build_speech_corpus.sh),
 #   2. a behaviour track for every file from the rule-based visual-prosody teacher (behave rules),
 #   3. held-out speakers set aside as the test set (never seen in training or model choice),

@@ -217,7 +217,7 @@ int run_model_info(const std::string& dir, bool json) {
                     last.value("val_gaze", 0.0), last.value("val_head", 0.0), last.value("val_au", 0.0),
                     t.value("baseline_val_mse", 0.0));
         if (last.contains("val_std_ratio_median"))
-          std::printf("            output std / target std per channel: min %.2f, median %.2f, max %.2f\n",
+          std::printf("            output std / target std per channel (last epoch): min %.2f, median %.2f, max %.2f\n",
                       last.value("val_std_ratio_min", 0.0), last.value("val_std_ratio_median", 0.0),
                       last.value("val_std_ratio_max", 0.0));
       }

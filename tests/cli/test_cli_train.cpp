@@ -118,10 +118,12 @@ TEST_F(CliTrain, TrainsWritesTheBundleAndItsHistoryAndModelInfoReadsIt) {
 TEST_F(CliTrain, MomentWeightIsRecordedAndReported) {
   const std::string out = dir_ + "/moment.behave";
   RunResult r = run_program("behave", {"train", dir_ + "/corpus", "--model", "aed", "--width", "8", "--epochs", "1", "--batch",
-                                       "8", "--val-fraction", "0.34", "-q", "--no-cache", "--moment-weight", "2.5", "-o", out},
+                                       "8", "--val-fraction", "0.34", "-q", "--no-cache", "--moment-weight", "2.5", "--calibrate-spread",
+                                       "-o", out},
                             600);
   ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
   EXPECT_NE(r.out.find("val std/target min"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("spread calibration on validation: logit gains"), std::string::npos) << r.out;
   const auto j = nlohmann::json::parse(read(out + "/manifest.json"));
   EXPECT_EQ(j["training"]["moment_weight"], 2.5);
   EXPECT_NE(j["training"]["losses"].get<std::string>().find("moment_weight*std_match"), std::string::npos) << j["training"]["losses"];
@@ -130,6 +132,10 @@ TEST_F(CliTrain, MomentWeightIsRecordedAndReported) {
   EXPECT_LE(last["val_std_ratio_min"].get<double>(), last["val_std_ratio_median"].get<double>());
   EXPECT_LE(last["val_std_ratio_median"].get<double>(), last["val_std_ratio_max"].get<double>());
   EXPECT_GT(last["moment"].get<double>(), 0.0);
+  const auto& cal = j["training"]["spread_calibration"];
+  ASSERT_TRUE(cal.is_object()) << j["training"].dump();
+  EXPECT_EQ(cal["channels"].size(), 28u);
+  EXPECT_GT(cal["channels"]["AU25_r"]["gain"].get<double>(), 0.0);
   const std::string csv = read(out + "/loss.csv");
   EXPECT_NE(csv.find("val_std_ratio_median"), std::string::npos) << csv;
   EXPECT_NE(read(out + "/loss.svg").find("output std / target std"), std::string::npos);
@@ -137,6 +143,13 @@ TEST_F(CliTrain, MomentWeightIsRecordedAndReported) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.out.find("moment weight 2.5"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("output std / target std per channel"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("calibrated  output spread on validation"), std::string::npos) << r.out;
+  // Calibration without a validation split is refused before any training.
+  r = run_program("behave", {"train", dir_ + "/corpus", "--val-fraction", "0", "--calibrate-spread", "--epochs", "1", "-q", "--no-cache",
+                             "-o", dir_ + "/noval.behave"});
+  EXPECT_EQ(r.exit_code, 1) << r.out << r.err;
+  EXPECT_NE(r.err.find("validation split"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(dir_ + "/noval.behave/checkpoint"));
   r = run_program("behave", {"train", dir_ + "/corpus", "--moment-weight", "-1", "-o", dir_ + "/neg.behave", "-q"});
   EXPECT_EQ(r.exit_code, 2) << r.err;
   EXPECT_NE(r.err.find("moment-weight"), std::string::npos) << r.err;
