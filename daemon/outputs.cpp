@@ -3,7 +3,6 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
-#include <sstream>
 
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
@@ -266,12 +265,7 @@ void Outputs::write_csv_row(const StreamInfo& s, const core::BehaviourFrame& f) 
   std::lock_guard<std::mutex> l(mu_);
   const auto it = csv_.find(s.id);
   if (it == csv_.end()) return;
-  if (it->second->openface.is_open()) {
-    std::ostringstream o;
-    core::write_openface_csv(o, {f});
-    const std::string text = o.str();
-    it->second->openface << text.substr(text.find('\n') + 1);  // the row without the header
-  }
+  if (it->second->openface.is_open()) it->second->openface << core::openface_csv_row(f);
   if (!it->second->greta_path.empty()) it->second->frames.push_back(f);
 }
 

@@ -334,18 +334,21 @@ void write_greta_csv(std::ostream& os, const std::vector<BehaviourFrame>& frames
 
 // ---- §5 ----
 
+std::string openface_csv_row(const BehaviourFrame& f, bool au_c_threshold) {
+  const auto c = canonical_values(f.v, f.seq);
+  // (seq + 0.5)/30 s → ms = round(50·(2·seq + 1)/3), never a tie.
+  const std::uint64_t ms = (100 * (2 * f.seq + 1) + 3) / 6;
+  std::string out = uint_str(f.seq + 1) + ",0," + ms_str(ms) + ",1.00,1";
+  append_openface_body(out, c);
+  append_au_c(out, c, au_c_threshold);
+  out += '\n';
+  return out;
+}
+
 void write_openface_csv(std::ostream& os, const std::vector<BehaviourFrame>& frames,
                         bool au_c_threshold) {
   std::string out = openface_columns() + '\n';
-  for (const auto& f : frames) {
-    const auto c = canonical_values(f.v, f.seq);
-    // (seq + 0.5)/30 s → ms = round(50·(2·seq + 1)/3), never a tie.
-    const std::uint64_t ms = (100 * (2 * f.seq + 1) + 3) / 6;
-    out += uint_str(f.seq + 1) + ",0," + ms_str(ms) + ",1.00,1";
-    append_openface_body(out, c);
-    append_au_c(out, c, au_c_threshold);
-    out += '\n';
-  }
+  for (const auto& f : frames) out += openface_csv_row(f, au_c_threshold);
   os << out;
 }
 

@@ -277,6 +277,67 @@ TEST(DaemonE2E, GretaZeroMqSubscriberGetsHeaderAndDataAsProtocolsSays) {
   EXPECT_EQ(d.wait(), 0);
 }
 
+// csv_out: an ingested stream is recorded as <id>-<epoch>.openface.csv (a row per frame, as
+// sent) and, when it ends, <id>-<epoch>.greta25.csv (resampled to 25 fps: 90 frames → 75 rows).
+TEST(DaemonE2E, CsvOutRecordsTheStreamAsOpenFaceAndGreta25Files) {
+  Ports p;
+  const std::string dir = temp_dir("csvout") + "/rec";  // the daemon creates it
+  Daemon d(config(p, {{"csv_out", {{"dir", dir}, {"openface", true}, {"greta25", true}}}}));
+  WsClient ws;
+  ASSERT_TRUE(ws.connect(p.http, "/v1/ingest")) << ws.error();
+  ASSERT_TRUE(ws.send_text(R"({"type":"start","sample_rate":16000,"format":"s16le","stream":"tts"})"));
+  ASSERT_EQ(json::parse(ws.read(5).value_or("{}"))["type"], "hello");
+  send_speech(ws, 3.0);
+  ASSERT_TRUE(ws.send_text(R"({"type":"stop"})"));
+  const auto back = read_until(ws, 20, [](const json& m) { return m["type"] == "end"; });
+  std::vector<json> frames;
+  for (const auto& m : back)
+    if (m["type"] == "frame") frames.push_back(m);
+  ASSERT_EQ(frames.size(), 90u);
+
+  // The files are complete once the stream's end has been handled: wait for it, with a deadline.
+  auto lines_of = [](const fs::path& f) {
+    std::vector<std::string> out;
+    std::ifstream in(f);
+    for (std::string l; std::getline(in, l);) out.push_back(l);
+    return out;
+  };
+  fs::path openface, greta;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+  while (std::chrono::steady_clock::now() < deadline) {
+    if (fs::is_directory(dir))
+      for (const auto& e : fs::directory_iterator(dir)) {
+        const std::string name = e.path().filename().string();
+        if (name.rfind("tts-", 0) != 0) continue;
+        if (name.ends_with(".openface.csv")) openface = e.path();
+        if (name.ends_with(".greta25.csv")) greta = e.path();
+      }
+    if (!openface.empty() && !greta.empty() && lines_of(openface).size() == 91 && lines_of(greta).size() == 76) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  ASSERT_FALSE(openface.empty()) << "no tts-*.openface.csv in " << dir << "\n" << d.log();
+  ASSERT_FALSE(greta.empty()) << "no tts-*.greta25.csv in " << dir;
+  const auto of = lines_of(openface);
+  ASSERT_EQ(of.size(), 91u);
+  EXPECT_EQ(of[0], behave::core::openface_columns());
+  for (std::size_t k = 0; k < 90; ++k) {
+    std::vector<std::string> f;
+    std::stringstream row(of[k + 1]);
+    for (std::string c; std::getline(row, c, ',');) f.push_back(c);
+    ASSERT_EQ(f.size(), 53u) << of[k + 1];
+    EXPECT_EQ(f[0], std::to_string(k + 1));
+    // AU01_r … AU45_r are columns 19–35, written with 2 decimals.
+    for (std::size_t a = 0; a < 17; ++a)
+      EXPECT_NEAR(std::stod(f[19 + a]), frames[k]["au"][a].get<double>(), 0.0051) << "frame " << k << " AU " << a;
+  }
+  const auto gr = lines_of(greta);
+  ASSERT_EQ(gr.size(), 76u);
+  EXPECT_EQ(gr[0], behave::core::greta_csv_columns());
+  d.signal(SIGTERM);
+  EXPECT_EQ(d.wait(), 0) << d.log();
+  fs::remove_all(fs::path(dir).parent_path());
+}
+
 TEST(DaemonE2E, AStalledSubscriberDoesNotDelayAFastOne) {
   Ports p;
   Daemon d(config(p, {{"ws", {{"send_queue", 60}}}}));

@@ -114,5 +114,7 @@ void write_greta_csv(std::ostream& os, const std::vector<BehaviourFrame>& frames
 // with au_c_threshold, the default; else all 1). LF endings.
 void write_openface_csv(std::ostream& os, const std::vector<BehaviourFrame>& frames,
                         bool au_c_threshold = true);
+// One row of that file, with its '\n' (for writers that append frame by frame).
+std::string openface_csv_row(const BehaviourFrame& frame, bool au_c_threshold = true);
 
 }  // namespace behave::core
