@@ -97,6 +97,29 @@ void send_speech(WsClient& ws, double seconds, double pace = 0) {
   }
 }
 
+
+// Ingests `seconds` of the sample speech over /v1/ingest as stream `id`, unpaced, then stops;
+// returns the frame messages that came back before "end" (empty, with a failure, if the
+// connection or the hello failed).
+std::vector<json> ingest_frames(std::uint16_t port, const std::string& id, double seconds, double timeout_s) {
+  WsClient ws;
+  if (!ws.connect(port, "/v1/ingest")) {
+    ADD_FAILURE() << ws.error();
+    return {};
+  }
+  EXPECT_TRUE(ws.send_text(R"({"type":"start","sample_rate":16000,"format":"s16le","stream":")" + id + R"("})"));
+  const json hello = json::parse(ws.read(5).value_or("{}"));
+  if (hello.value("type", "") != "hello") {
+    ADD_FAILURE() << "no hello: " << hello.dump();
+    return {};
+  }
+  send_speech(ws, seconds);
+  EXPECT_TRUE(ws.send_text(R"({"type":"stop"})"));
+  std::vector<json> frames;
+  for (auto& m : read_until(ws, timeout_s, [](const json& m) { return m["type"] == "end"; }))
+    if (m["type"] == "frame") frames.push_back(std::move(m));
+  return frames;
+}
 }  // namespace
 
 TEST(DaemonE2E, AFileSourceSubscriberGetsHelloThenFramesAt30Fps) {
@@ -262,7 +285,9 @@ TEST(DaemonE2E, GretaZeroMqSubscriberGetsHeaderAndDataAsProtocolsSays) {
     for (std::string x; std::getline(ss, x, ',');) f.push_back(x);
     ASSERT_EQ(f.size(), 53u) << line;
     const std::int64_t frame = std::stoll(f[0]);
-    if (prev) EXPECT_EQ(frame, prev + 1);
+    if (prev) {
+      EXPECT_EQ(frame, prev + 1);
+    }
     prev = frame;
     char ts[32];
     std::snprintf(ts, sizeof ts, "%.3f", (frame - 1) / 30.0);
@@ -283,16 +308,7 @@ TEST(DaemonE2E, CsvOutRecordsTheStreamAsOpenFaceAndGreta25Files) {
   Ports p;
   const std::string dir = temp_dir("csvout") + "/rec";  // the daemon creates it
   Daemon d(config(p, {{"csv_out", {{"dir", dir}, {"openface", true}, {"greta25", true}}}}));
-  WsClient ws;
-  ASSERT_TRUE(ws.connect(p.http, "/v1/ingest")) << ws.error();
-  ASSERT_TRUE(ws.send_text(R"({"type":"start","sample_rate":16000,"format":"s16le","stream":"tts"})"));
-  ASSERT_EQ(json::parse(ws.read(5).value_or("{}"))["type"], "hello");
-  send_speech(ws, 3.0);
-  ASSERT_TRUE(ws.send_text(R"({"type":"stop"})"));
-  const auto back = read_until(ws, 20, [](const json& m) { return m["type"] == "end"; });
-  std::vector<json> frames;
-  for (const auto& m : back)
-    if (m["type"] == "frame") frames.push_back(m);
+  const std::vector<json> frames = ingest_frames(p.http, "tts", 3.0, 20);
   ASSERT_EQ(frames.size(), 90u);
 
   // The files are complete once the stream's end has been handled: wait for it, with a deadline.
@@ -443,7 +459,7 @@ TEST(DaemonE2E, BadConfigurationsAreRefusedAtStartWithThePath) {
   EXPECT_EQ(r.exit_code, 1);
   r = run_program("behaved", {"--print-default-config"});
   EXPECT_EQ(r.exit_code, 0);
-  EXPECT_NO_THROW((void)json::parse(r.out));
+  EXPECT_TRUE(json::accept(r.out)) << r.out;
   std::ofstream(dir + "/b.json") << r.out;
   r = run_program("behaved", {"--check-config", dir + "/b.json"});
   EXPECT_EQ(r.exit_code, 0) << r.err;
@@ -479,16 +495,7 @@ TEST(DaemonE2E, StreamingEqualsOfflineGeneration) {
   // default 60 the newest frames win and older ones are dropped, by design).
   c["ws"] = {{"send_queue", 2000}};
   Daemon d(c.dump());
-  WsClient ws;
-  ASSERT_TRUE(ws.connect(p.http, "/v1/ingest"));
-  ASSERT_TRUE(ws.send_text(R"({"type":"start","sample_rate":16000,"format":"s16le","stream":"file"})"));
-  ASSERT_EQ(json::parse(ws.read(5).value_or("{}"))["type"], "hello");
-  send_speech(ws, 30.0);
-  ASSERT_TRUE(ws.send_text(R"({"type":"stop"})"));
-  const auto back = read_until(ws, 60, [](const json& m) { return m["type"] == "end"; });
-  std::vector<json> live;
-  for (const auto& m : back)
-    if (m["type"] == "frame") live.push_back(m);
+  const std::vector<json> live = ingest_frames(p.http, "file", 30.0, 60);
   ASSERT_GT(live.size(), 700u);
   ASSERT_GE(offline.size(), live.size() - 2);
   double worst = 0;

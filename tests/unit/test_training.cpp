@@ -72,6 +72,18 @@ void unrolled_step_restores(ModelKind kind) {
 
 double final_val(const TrainResult& r) { return r.history.back().val_mse; }
 
+// A small run on the synthetic corpus: batch 16, its own temporary bundle directory.
+TrainOptions small_run(ModelKind kind, int width, int epochs, std::uint64_t seed, const std::string& tag) {
+  TrainOptions o;
+  o.kind = kind;
+  o.width = width;
+  o.epochs = epochs;
+  o.batch = 16;
+  o.seed = seed;
+  o.out_dir = behave::test::temp_dir(tag);
+  return o;
+}
+
 }  // namespace
 
 TEST(Unroll, AedStepLeavesTheDiscriminatorAsAfterItsOwnStep) { unrolled_step_restores(ModelKind::aed); }
@@ -90,13 +102,7 @@ TEST(Training, SyntheticCorpusHasTrainingAndValidationWindows) {
 class Learns : public ::testing::TestWithParam<ModelKind> {};
 
 TEST_P(Learns, ValidationLossFallsWellBelowTheMeanPredictor) {
-  TrainOptions o;
-  o.kind = GetParam();
-  o.width = 16;
-  o.epochs = 25;
-  o.batch = 16;
-  o.seed = 2;
-  o.out_dir = behave::test::temp_dir("learn");
+  const TrainOptions o = small_run(GetParam(), 16, 25, 2, "learn");
   const TrainResult r = train(synth_corpus(), o);
   std::printf("%s: baseline %.5f, first epoch %.5f, last %.5f (gaze %.5f head %.5f au %.5f)\n", model_kind_name(o.kind).c_str(),
               r.baseline_mse, r.history.front().val_mse, final_val(r), r.history.back().val_gaze, r.history.back().val_head,
@@ -111,13 +117,7 @@ INSTANTIATE_TEST_SUITE_P(Models, Learns, ::testing::Values(ModelKind::ed, ModelK
                          [](const ::testing::TestParamInfo<ModelKind>& p) { return model_kind_name(p.param); });
 
 TEST(Training, SameSeedSameLossHistoryAndResumeContinuesExactly) {
-  TrainOptions o;
-  o.kind = ModelKind::aed;
-  o.width = 8;
-  o.epochs = 3;
-  o.batch = 16;
-  o.seed = 5;
-  o.out_dir = behave::test::temp_dir("seedA");
+  const TrainOptions o = small_run(ModelKind::aed, 8, 3, 5, "seedA");
   const TrainResult a = train(synth_corpus(), o);
   TrainOptions o2 = o;
   o2.out_dir = behave::test::temp_dir("seedB");
@@ -151,12 +151,7 @@ TEST(Training, SameSeedSameLossHistoryAndResumeContinuesExactly) {
 }
 
 TEST(Training, ResumeRefusesAnotherConfiguration) {
-  TrainOptions p;
-  p.kind = ModelKind::ed;
-  p.width = 8;
-  p.epochs = 1;
-  p.batch = 16;
-  p.out_dir = behave::test::temp_dir("resume2");
+  TrainOptions p = small_run(ModelKind::ed, 8, 1, 1, "resume2");
   train(synth_corpus(), p);
   p.epochs = 2;
   p.resume = true;
@@ -172,12 +167,7 @@ TEST(Training, ResumeRefusesAnotherConfiguration) {
 
 // A damaged checkpoint part: the error names the file and carries no LibTorch backtrace.
 TEST(Training, ResumeFromADamagedCheckpointNamesTheFile) {
-  TrainOptions p;
-  p.kind = ModelKind::ed;
-  p.width = 8;
-  p.epochs = 1;
-  p.batch = 16;
-  p.out_dir = behave::test::temp_dir("damaged");
+  const TrainOptions p = small_run(ModelKind::ed, 8, 1, 1, "damaged");
   train(synth_corpus(), p);
   for (const char* part : {"opt_g.bin", "rng.pt"}) {
     const auto file = fs::path(p.out_dir) / "checkpoint" / part;
@@ -313,14 +303,8 @@ std::vector<double> bundle_val_std_ratio(const std::string& dir, const Corpus& c
 }  // namespace
 
 TEST(SpreadCalibration, ValidationStdMatchesTheTargetsAndTheBundleCarriesIt) {
-  TrainOptions o;
-  o.kind = ModelKind::ed;
-  o.width = 8;
-  o.epochs = 4;
-  o.batch = 16;
-  o.seed = 3;
+  TrainOptions o = small_run(ModelKind::ed, 8, 4, 3, "calA");
   o.dropout = 0;
-  o.out_dir = behave::test::temp_dir("calA");
   const TrainResult plain = train(synth_corpus(), o);
   TrainOptions oc = o;
   oc.calibrate_spread = true;
@@ -381,12 +365,8 @@ TEST(SpreadCalibration, ValidationStdMatchesTheTargetsAndTheBundleCarriesIt) {
 TEST(SpreadCalibration, RefusedUpFrontWithoutAValidationSplit) {
   Corpus c = synth_corpus();
   c.val.clear();
-  TrainOptions o;
-  o.kind = ModelKind::ed;
-  o.width = 8;
-  o.epochs = 1;
+  TrainOptions o = small_run(ModelKind::ed, 8, 1, 1, "calC");
   o.calibrate_spread = true;
-  o.out_dir = behave::test::temp_dir("calC");
   try {
     train(c, o);
     FAIL() << "calibrated without validation data";
