@@ -356,26 +356,26 @@ TrainResult train(const Corpus& corpus, const TrainOptions& options, const Train
     load_module_weights(*g, (ck.dir / "generator.pt").string());
     if (d) load_module_weights(*d, (ck.dir / "discriminator.pt").string());
     // LibTorch's errors carry a C++ backtrace: the message names the file instead.
-    auto checkpoint_part = [&](const fs::path& file, const auto& read) {
+    auto checkpoint_part = [&](const char* name, const auto& read) {
+      const fs::path file = ck.dir / name;
       if (!fs::exists(file)) throw std::runtime_error(file.string() + ": missing from the checkpoint");
       try {
-        read();
+        read(file.string());
       } catch (const c10::Error& e) {
         throw std::runtime_error(file.string() + ": damaged checkpoint: " + first_line(e.what_without_backtrace()));
       }
     };
-    checkpoint_part(ck.dir / "opt_g.bin", [&] {
-      std::ifstream f(ck.dir / "opt_g.bin", std::ios::binary);
-      load_optimizer(opt_g, std::string(std::istreambuf_iterator<char>(f), {}));
-    });
-    if (opt_d)
-      checkpoint_part(ck.dir / "opt_d.bin", [&] {
-        std::ifstream f(ck.dir / "opt_d.bin", std::ios::binary);
-        load_optimizer(*opt_d, std::string(std::istreambuf_iterator<char>(f), {}));
-      });
+    auto optimizer_from = [](torch::optim::Optimizer& opt) {
+      return [&opt](const std::string& file) {
+        std::ifstream f(file, std::ios::binary);
+        load_optimizer(opt, std::string(std::istreambuf_iterator<char>(f), {}));
+      };
+    };
+    checkpoint_part("opt_g.bin", optimizer_from(opt_g));
+    if (opt_d) checkpoint_part("opt_d.bin", optimizer_from(*opt_d));
     {
       torch::Tensor rng_state;
-      checkpoint_part(ck.dir / "rng.pt", [&] { torch::load(rng_state, (ck.dir / "rng.pt").string()); });
+      checkpoint_part("rng.pt", [&](const std::string& file) { torch::load(rng_state, file); });
       // The default generator is handed out const; its state is still the process's to set.
       auto gen = at::detail::getDefaultCPUGenerator();
       gen.set_state(rng_state);

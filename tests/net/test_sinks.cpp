@@ -11,10 +11,10 @@
 #include <boost/asio/io_context.hpp>
 #include <atomic>
 #include <chrono>
-#include <condition_variable>
-#include <mutex>
 #include <cmath>
+#include <condition_variable>
 #include <cstring>
+#include <mutex>
 #include <optional>
 #include <spdlog/logger.h>
 #include <spdlog/sinks/ringbuffer_sink.h>
@@ -901,7 +901,8 @@ TEST(PacedSender, FullQueueDropsTheOldestThenSendsInOrderAndIdlesToNeutral) {
   EXPECT_EQ(ps.dropped(), 3u);
 }
 
-// The periodic task runs at its period with no burst after a stall.
+// The periodic task runs at its period: never more often than due, and on a loaded machine at
+// least most of the times due.
 TEST(PacedSender, TaskRunsAtItsPeriod) {
   std::atomic<int> tasks{0};
   PacedSender::Config cfg;
