@@ -5,15 +5,11 @@ target_compile_definitions(bench_features PRIVATE
 
 # One 120-frame window through the paper-size AED generator (model.md §2), one thread.
 add_executable(bench_model bench_model.cpp)
-target_include_directories(bench_model PRIVATE ${CMAKE_SOURCE_DIR}/core/src)
-target_include_directories(bench_model SYSTEM PRIVATE ${TORCH_INCLUDE_DIRS})
-target_link_libraries(bench_model PRIVATE behave::core_nn ${TORCH_LIBRARIES} benchmark::benchmark)
+target_link_libraries(bench_model PRIVATE behave::infer_torch benchmark::benchmark)
 
 # behave generate's pipeline on 10 minutes of speech with the paper-size AED, one thread.
 add_executable(bench_generate bench_generate.cpp)
-target_include_directories(bench_generate PRIVATE ${CMAKE_SOURCE_DIR}/core/src)
-target_include_directories(bench_generate SYSTEM PRIVATE ${TORCH_INCLUDE_DIRS})
-target_link_libraries(bench_generate PRIVATE behave::core_nn ${TORCH_LIBRARIES} benchmark::benchmark)
+target_link_libraries(bench_generate PRIVATE behave::infer_torch benchmark::benchmark)
 target_compile_definitions(bench_generate PRIVATE
   BEHAVE_SAMPLE_WAV="${CMAKE_SOURCE_DIR}/models/samples/libri_sense_and_sensibility.wav")
 

@@ -1,16 +1,16 @@
-// `behave generate`'s work on 10 minutes of speech with the paper-size AED, one thread:
-// feature extraction, sliding windows (hop 9, batches of 16), stitching and the paper's
-// post-processing. The model is a freshly initialised paper-size bundle (speed does not
+// `behave generate`'s work on 10 minutes of speech with the paper-size AED, one thread: the
+// stream library over the whole file (feature extraction, sliding windows with hop 9 in batches
+// of 16, stitching) and the paper's post-processing. The model is a freshly initialised paper-size bundle (speed does not
 // depend on the weights). Run: build/bin/bench_generate
 // "x_realtime" = seconds of audio per second of wall time.
 #include <benchmark/benchmark.h>
 
 #include <filesystem>
 
-#include "behave/core/generate.hpp"
 #include "behave/core/manifest.hpp"
 #include "behave/core/model.hpp"
 #include "behave/core/postprocess.hpp"
+#include "behave/core/stream.hpp"
 #include "behave/features/audio.hpp"
 #include "behave/features/extractor.hpp"
 #include "bundle_io.hpp"
@@ -57,13 +57,16 @@ void BM_Generate10min(benchmark::State& state) {
   const auto& x = speech();
   const auto& m = model();
   for (auto _ : state) {
-    const auto f = behave::features::extract(x);
-    std::vector<std::array<float, 27>> feats;
-    feats.reserve(f.frames.size());
-    for (const auto& fr : f.frames) feats.push_back(fr.v);
-    auto seq = behave::core::generate_sequence(m, feats, {});
-    behave::core::BlinkRule blink;
-    behave::core::postprocess_offline(seq, {}, blink);
+    namespace core = behave::core;
+    const core::ModelSource source(m, {});
+    core::StreamOptions raw;
+    raw.causal_post = false;  // the paper's offline post-processing below, as `behave generate` does
+    const auto frames = core::run_offline(source, raw, x, 16000, 16);
+    std::vector<core::BehaviourVec> seq;
+    seq.reserve(frames.size());
+    for (const auto& f : frames) seq.push_back(f.v);
+    core::BlinkRule blink;
+    core::postprocess_offline(seq, {}, blink);
     benchmark::DoNotOptimize(seq.data());
   }
   state.counters["x_realtime"] = benchmark::Counter(kSeconds * double(state.iterations()), benchmark::Counter::kIsRate);

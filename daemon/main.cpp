@@ -29,6 +29,7 @@
 
 #include "behave/config/daemon_config.hpp"
 #include "behave/core/model.hpp"
+#include "behave/core/rules.hpp"
 #include "behave/features/audio.hpp"
 #include "behave/net/greta_zmq.hpp"
 #include "behave/net/http_server.hpp"
@@ -67,17 +68,22 @@ void setup_logging(const config::LogConfig& c) {
   spdlog::set_default_logger(log);
 }
 
-core::StitchOptions stitch_of(const config::DaemonConfig& c) {
-  core::StitchOptions s;
-  s.hop_frames = c.inference.hop_frames;
-  s.lookahead_frames = c.inference.lookahead_frames();
-  s.weights = c.inference.weights == config::StitchWeights::hann ? core::StitchOptions::Weights::hann
-                                                                 : core::StitchOptions::Weights::uniform;
-  s.inference.seed = c.inference.seed;
-  s.inference.stochastic = c.inference.stochastic == config::StochasticMode::dropout ? core::Stochastic::dropout
-                           : c.inference.stochastic == config::StochasticMode::noise ? core::Stochastic::noise
-                                                                                     : core::Stochastic::none;
-  return s;
+core::WindowOptions window_of(const config::DaemonConfig& c) {
+  core::WindowOptions w;
+  w.hop_frames = c.inference.hop_frames;
+  w.lookahead_frames = c.inference.lookahead_frames();
+  w.weights = c.inference.weights == config::StitchWeights::hann ? core::WindowOptions::Weights::hann
+                                                                 : core::WindowOptions::Weights::uniform;
+  return w;
+}
+
+core::InferenceOptions inference_of(const config::DaemonConfig& c) {
+  core::InferenceOptions i;
+  i.seed = c.inference.seed;
+  i.stochastic = c.inference.stochastic == config::StochasticMode::dropout ? core::Stochastic::dropout
+                 : c.inference.stochastic == config::StochasticMode::noise ? core::Stochastic::noise
+                                                                           : core::Stochastic::none;
+  return i;
 }
 
 core::CausalFilterSpec filter_of(const config::FilterConfig& f) {
@@ -96,36 +102,28 @@ core::CausalFilterSpec filter_of(const config::FilterConfig& f) {
   return s;
 }
 
-daemon::PipelineOptions pipeline_options(const config::DaemonConfig& c, const core::Model* model) {
+daemon::PipelineOptions pipeline_options(const config::DaemonConfig& c) {
   daemon::PipelineOptions o;
-  o.model_name = "rules";
-  if (model) {
-    const auto& m = model->manifest();
-    o.model_name = !m.name.empty() ? m.name : "bundle@" + m.weights.sha256.substr(0, std::min<std::size_t>(8, m.weights.sha256.size()));
+  core::CausalSmoothing& sm = o.stream.smoothing;
+  if (c.smoothing.mode == config::SmoothingMode::causal) {
+    sm.head = filter_of(c.smoothing.head);
+    sm.gaze = filter_of(c.smoothing.gaze);
+    sm.eyebrows = filter_of(c.smoothing.eyebrows);
+    sm.mouth = filter_of(c.smoothing.mouth);
+    sm.face = filter_of(c.smoothing.face);
+  } else {  // "none": no filter; the blink rule still applies if enabled
+    sm.head = sm.gaze = sm.eyebrows = sm.mouth = sm.face = core::CausalFilterSpec{};
   }
-  if (o.model_name.size() > 64) o.model_name.resize(64);
-  o.stitch = stitch_of(c);
-  o.smoothing = c.smoothing.mode == config::SmoothingMode::causal;
-  o.smooth.head = filter_of(c.smoothing.head);
-  o.smooth.gaze = filter_of(c.smoothing.gaze);
-  o.smooth.eyebrows = filter_of(c.smoothing.eyebrows);
-  o.smooth.mouth = filter_of(c.smoothing.mouth);
-  o.smooth.face = filter_of(c.smoothing.face);
-  core::BlinkRule& b = o.smooth.blink;
+  core::BlinkRule& b = sm.blink;
+  b.enabled = c.smoothing.blink.enabled;
   b.mode = c.smoothing.blink.threshold_mode == config::BlinkThresholdMode::absolute ? core::BlinkRule::Mode::absolute
                                                                                      : core::BlinkRule::Mode::midrange;
   b.threshold = c.smoothing.blink.threshold;
   b.refractory_frames = c.smoothing.blink.refractory_frames;
   b.peak = static_cast<float>(c.smoothing.blink.peak);
   b.shoulder = static_cast<float>(c.smoothing.blink.shoulder);
-  if (!c.smoothing.blink.enabled) b.threshold = 1e9, b.mode = core::BlinkRule::Mode::absolute;
-  if (model) {
-    b.range_min = model->manifest().outputs[27].min;
-    b.range_max = model->manifest().outputs[27].max;
-  }
   o.workers = c.inference.workers;
   o.batch_max = c.inference.batch_max;
-  o.rules.seed = c.inference.seed ? c.inference.seed : 1;
   o.daemon = std::string("behaved/") + kVersion;
   return o;
 }
@@ -210,36 +208,40 @@ int main(int argc, char** argv) {
   install_signal_handlers();
   const auto started = Clock::now();
 
-  // The model: loaded, validated and warmed up before anything listens.
+  // The behaviour source: the bundle loaded, validated and warmed up before anything listens, or
+  // the rules teacher.
   std::unique_ptr<core::Model> model;
-  if (!cfg.uses_rules()) {
-    try {
+  std::unique_ptr<core::BehaviourSource> source;
+  try {
+    if (cfg.uses_rules()) {
+      core::RulesOptions r;
+      r.seed = cfg.inference.seed ? cfg.inference.seed : 1;
+      source = std::make_unique<core::RulesSource>(r);
+      spdlog::info("model: the rule-based visual-prosody teacher");
+    } else {
       std::vector<std::string> warnings;
       model = std::make_unique<core::Model>(core::Model::load(cfg.model, &warnings));
       for (const auto& w : warnings) spdlog::warn("model: {}", w);
-    } catch (const std::exception& e) {
-      spdlog::error("model {}: {}", cfg.model, e.what());
-      return 1;
+      source = std::make_unique<core::ModelSource>(*model, window_of(cfg), inference_of(cfg));
+      // Warm-up: one window through the network (first calls allocate and pack weights).
+      const int T = model->window_frames();
+      std::vector<float> x(static_cast<std::size_t>(T) * core::kNumInputs, 0.5f), y(static_cast<std::size_t>(T) * core::kNumOutputs);
+      const auto t0 = Clock::now();
+      for (int i = 0; i < 3; ++i) model->run_normalised(x.data(), 1, T, y.data());
+      spdlog::info("model {} ({}) loaded and warmed up: {:.1f} ms per window", cfg.model, source->name(),
+                   std::chrono::duration<double, std::milli>(Clock::now() - t0).count() / 3);
     }
+  } catch (const std::exception& e) {
+    spdlog::error("model {}: {}", cfg.model, e.what());
+    return 1;
   }
   daemon::Metrics metrics;
-  daemon::PipelineOptions popt = pipeline_options(cfg, model.get());
   std::unique_ptr<daemon::Pipeline> pipeline;
   try {
-    pipeline = std::make_unique<daemon::Pipeline>(model.get(), popt, metrics);
+    pipeline = std::make_unique<daemon::Pipeline>(*source, pipeline_options(cfg), metrics);
   } catch (const std::exception& e) {
     spdlog::error("pipeline: {}", e.what());
     return 1;
-  }
-  if (model) {  // warm-up: one window through the network (first calls allocate and pack weights)
-    const int T = model->window_frames();
-    std::vector<float> x(static_cast<std::size_t>(T) * 27, 0.5f), y(static_cast<std::size_t>(T) * 28);
-    const auto t0 = Clock::now();
-    for (int i = 0; i < 3; ++i) model->run_normalised(x.data(), 1, T, y.data());
-    spdlog::info("model {} ({}) loaded and warmed up: {:.1f} ms per window", cfg.model, popt.model_name,
-                 std::chrono::duration<double, std::milli>(Clock::now() - t0).count() / 3);
-  } else {
-    spdlog::info("model: the rule-based visual-prosody teacher");
   }
   spdlog::info("latency: announced {:.3f} s = {}", pipeline->latency_s(), pipeline->latency_breakdown());
 

@@ -6,16 +6,15 @@
 
 #include <spdlog/spdlog.h>
 
-#include "behave/core/stream_generator.hpp"
-#include "behave/features/audio.hpp"
-#include "behave/features/extractor.hpp"
+#include "behave/core/formats.hpp"
 
 namespace behave::daemon {
 
 namespace {
-constexpr double kFps = 30.0;
-constexpr std::uint64_t kNoLimit = ~std::uint64_t{0};
 using Clock = std::chrono::steady_clock;
+// What the announced latency adds for computing a hop's windows (measured: a window takes
+// 11-15 ms on one core with OpenBLAS, model.md §10).
+constexpr double kComputeMarginS = 0.020;
 }  // namespace
 
 struct Pipeline::Stream {
@@ -28,42 +27,17 @@ struct Pipeline::Stream {
   std::string reason;
   std::atomic<bool> busy{false}, ended{false};
   // Worker state (one worker at a time, guarded by busy).
-  std::unique_ptr<features::Resampler> resampler;
-  features::Extractor extractor;
-  std::unique_ptr<core::StreamGenerator> gen;
-  std::unique_ptr<core::RulesStreamer> rules;
-  std::unique_ptr<core::CausalSmoother> smoother;
-  std::vector<float> resampled;
-  std::vector<features::FeatureFrame> feats;
+  std::unique_ptr<core::Stream> chain;
   std::vector<core::BehaviourFrame> pending;  // computed, waiting for their release time
-  std::uint64_t raw_frames = 0, next_seq = 0, sent = 0, replaced = 0;
-  core::BehaviourVec last_raw{};
-  bool input_finished = false, tail_done = false;
-  std::uint64_t frame_limit = ~std::uint64_t{0};  // set at close: N = floor(n·30/rate)
-  Clock::time_point opened = Clock::now();
+  std::uint64_t sent = 0, replaced = 0;
+  bool input_finished = false;
 };
 
-Pipeline::Pipeline(const core::Model* model, PipelineOptions options, Metrics& metrics)
-    : model_(model), opt_(std::move(options)), metrics_(metrics) {
-  if (model_) core::check_stitch_options(opt_.stitch, model_->window_frames());
-  if (opt_.smoothing && model_) {
-    core::CausalSmoother probe(opt_.smooth);
-    smoother_delay_ = probe.delay_frames();
-  }
-  const double feature_ms = features::Extractor().total_lookahead_ms(false);
-  char b[200];
-  if (model_) {
-    latency_s_ = (opt_.stitch.hop_frames + opt_.stitch.lookahead_frames + smoother_delay_) / kFps + feature_ms / 1000.0 + 0.02;
-    std::snprintf(b, sizeof b, "hop %.0f ms + model look-ahead %.0f ms + features %.0f ms + smoother %.0f ms + compute 20 ms",
-                  1000 * opt_.stitch.hop_frames / kFps, 1000 * opt_.stitch.lookahead_frames / kFps, feature_ms,
-                  1000 * smoother_delay_ / kFps);
-  } else {
-    core::RulesStreamer r(opt_.rules);
-    latency_s_ = r.lookahead_seconds() + feature_ms / 1000.0 + 1.0 / kFps + 0.02;
-    std::snprintf(b, sizeof b, "rules look-ahead %.0f ms + features %.0f ms + one frame 33 ms + compute 20 ms",
-                  1000 * r.lookahead_seconds(), feature_ms);
-  }
-  latency_breakdown_ = b;
+Pipeline::Pipeline(const core::BehaviourSource& source, PipelineOptions options, Metrics& metrics)
+    : source_(source), opt_(std::move(options)), metrics_(metrics) {
+  const core::StreamLatency l = core::stream_latency(source_, opt_.stream);
+  latency_s_ = l.total_s() + kComputeMarginS;
+  latency_breakdown_ = l.describe() + " + compute " + std::to_string(static_cast<int>(kComputeMarginS * 1000)) + " ms";
   metrics_.set("behave_algorithmic_latency_seconds", "", latency_s_, "Announced latency D (hello.latency_s)");
 }
 
@@ -106,7 +80,7 @@ void Pipeline::stop() {
 std::string Pipeline::hello_json(const StreamInfo& s, bool active) const {
   core::HelloInfo h;
   h.daemon = opt_.daemon;
-  h.model = opt_.model_name;
+  h.model = source_.name();
   h.latency_s = latency_s_;
   h.stream_id = s.id;
   h.epoch = active ? s.epoch : 0;
@@ -116,9 +90,33 @@ std::string Pipeline::hello_json(const StreamInfo& s, bool active) const {
   return core::hello_json(h);
 }
 
+std::uint64_t Pipeline::next_epoch(const std::string& id) {
+  const auto it = epochs_.find(id);
+  std::uint64_t epoch = 1;
+  if (it != epochs_.end()) {
+    epoch = it->second->second + 1;
+    epoch_lru_.erase(it->second);
+    epochs_.erase(it);
+  }
+  epoch_lru_.emplace_front(id, epoch);
+  epochs_[id] = epoch_lru_.begin();
+  if (epoch_lru_.size() > kRememberedIds) {
+    epochs_.erase(epoch_lru_.back().first);
+    epoch_lru_.pop_back();
+  }
+  return epoch;
+}
+
 Pipeline::StreamPtr Pipeline::open(const std::string& id, const std::string& source, std::uint32_t rate, bool is_ingest,
                                    std::string& error) {
   auto s = std::make_shared<Stream>();
+  try {
+    s->chain = std::make_unique<core::Stream>(source_, opt_.stream, rate);
+  } catch (const std::invalid_argument& e) {
+    error = "bad_start";
+    spdlog::warn("stream {}: {}", id, e.what());
+    return nullptr;
+  }
   {
     std::lock_guard<std::mutex> l(mu_);
     for (const auto& o : streams_)
@@ -126,20 +124,8 @@ Pipeline::StreamPtr Pipeline::open(const std::string& id, const std::string& sou
         error = "stream_busy";
         return nullptr;
       }
-    std::uint64_t epoch = 1;
-    bool found = false;
-    for (auto& [name, e] : epochs_)
-      if (name == id) {
-        epoch = ++e;
-        found = true;
-      }
-    if (!found) epochs_.emplace_back(id, 1);
-    s->info = {id, epoch, source, rate, is_ingest};
+    s->info = {id, next_epoch(id), source, rate, is_ingest};
   }
-  if (rate != 16000) s->resampler = std::make_unique<features::Resampler>(static_cast<int>(rate));
-  if (model_) s->gen = std::make_unique<core::StreamGenerator>(*model_, opt_.stitch);
-  else s->rules = std::make_unique<core::RulesStreamer>(opt_.rules);
-  if (opt_.smoothing && model_) s->smoother = std::make_unique<core::CausalSmoother>(opt_.smooth);
   const std::string hello = hello_json(s->info, true);
   for (Sink* k : sinks_) k->hello(s->info, hello);
   {
@@ -206,7 +192,8 @@ void Pipeline::worker_loop() {
   std::vector<std::pair<Stream*, std::uint64_t>> windows;
   std::vector<float> xbatch, ybatch;
   std::vector<std::uint64_t> idx;
-  std::vector<std::pair<std::uint64_t, core::BehaviourVec>> raw;
+  const int T = source_.window_frames();
+  const std::size_t per_x = static_cast<std::size_t>(T) * core::kNumInputs, per_y = static_cast<std::size_t>(T) * core::kNumOutputs;
   for (;;) {
     std::vector<StreamPtr> snap;
     {
@@ -233,48 +220,26 @@ void Pipeline::worker_loop() {
         sp->reason = "stop";
       }
     }
-    // One inference for every window due now, in chunks of batch_max.
-    if (model_ && !windows.empty()) {
-      const int T = model_->window_frames();
-      const std::size_t per_x = static_cast<std::size_t>(T) * 27, per_y = static_cast<std::size_t>(T) * 28;
-      for (std::size_t b0 = 0; b0 < windows.size(); b0 += static_cast<std::size_t>(opt_.batch_max)) {
-        const std::size_t nb = std::min(windows.size() - b0, static_cast<std::size_t>(opt_.batch_max));
-        ybatch.resize(nb * per_y);
-        idx.resize(nb);
-        for (std::size_t b = 0; b < nb; ++b) idx[b] = windows[b0 + b].second;
-        const auto t0 = Clock::now();
-        model_->run_normalised(xbatch.data() + b0 * per_x, static_cast<int>(nb), T, ybatch.data(), opt_.stitch.inference,
-                               idx.data());
-        const double dt = std::chrono::duration<double>(Clock::now() - t0).count();
-        metrics_.observe("behave_inference_seconds", dt, "One batched inference call");
-        metrics_.add("behave_windows_total", "", static_cast<double>(nb), "Windows run through the generator");
-        metrics_.set("behave_last_batch_size", "", static_cast<double>(nb), "Windows in the last inference call");
-        for (std::size_t b = 0; b < nb; ++b) {
-          Stream& s = *windows[b0 + b].first;
-          raw.clear();
-          s.gen->accept(windows[b0 + b].second, ybatch.data() + b * per_y, raw);
-          finish_frames(s, raw);
-        }
+    // One call of the source for every window due now, in chunks of batch_max.
+    for (std::size_t b0 = 0; b0 < windows.size(); b0 += static_cast<std::size_t>(opt_.batch_max)) {
+      const std::size_t nb = std::min(windows.size() - b0, static_cast<std::size_t>(opt_.batch_max));
+      ybatch.resize(nb * per_y);
+      idx.resize(nb);
+      for (std::size_t b = 0; b < nb; ++b) idx[b] = windows[b0 + b].second;
+      const auto t0 = Clock::now();
+      source_.run_windows(xbatch.data() + b0 * per_x, static_cast<int>(nb), ybatch.data(), idx.data());
+      const double dt = std::chrono::duration<double>(Clock::now() - t0).count();
+      metrics_.observe("behave_inference_seconds", dt, "One batched inference call");
+      metrics_.add("behave_windows_total", "", static_cast<double>(nb), "Windows run through the generator");
+      metrics_.set("behave_last_batch_size", "", static_cast<double>(nb), "Windows in the last inference call");
+      for (std::size_t b = 0; b < nb; ++b) {
+        Stream& s = *windows[b0 + b].first;
+        s.chain->accept(windows[b0 + b].second, ybatch.data() + b * per_y);
+        collect(s);
       }
     }
     for (Stream* s : mine) {
-      bool closing;
-      {
-        std::lock_guard<std::mutex> l(s->mu);
-        closing = s->closing && s->input.empty();
-      }
-      const bool done = closing && s->input_finished && (s->gen ? s->gen->done() : true);
-      if (done && !s->tail_done) {
-        // Hold the last frame through the smoother's delay, as behave generate --smoothing causal does,
-        // so the stream gives exactly as many frames as it had feature frames.
-        if (s->smoother)
-          for (const auto& f : s->smoother->flush()) s->pending.push_back({s->next_seq++, f});
-        while (s->next_seq > s->raw_frames) {
-          s->pending.pop_back();
-          --s->next_seq;
-        }
-        s->tail_done = true;
-      }
+      const bool done = s->input_finished && s->chain->done();
       release(*s, done);
       if (done) emit_end(*s);
       s->busy = false;
@@ -282,7 +247,7 @@ void Pipeline::worker_loop() {
   }
 }
 
-bool Pipeline::process(Stream& s, std::vector<std::pair<Stream*, std::uint64_t>>& windows, std::vector<float>& xbatch) {
+void Pipeline::process(Stream& s, std::vector<std::pair<Stream*, std::uint64_t>>& windows, std::vector<float>& xbatch) {
   std::vector<float> in;
   bool closing;
   {
@@ -290,84 +255,24 @@ bool Pipeline::process(Stream& s, std::vector<std::pair<Stream*, std::uint64_t>>
     in.swap(s.input);
     closing = s.closing;
   }
-  auto feed = [&](const float* x, std::size_t n) { s.extractor.accept(x, n); };
-  if (!in.empty()) {
-    if (s.resampler) {
-      s.resampled.clear();
-      s.resampler->process(in.data(), in.size(), s.resampled);
-      feed(s.resampled.data(), s.resampled.size());
-    } else {
-      feed(in.data(), in.size());
-    }
-  }
+  if (!in.empty()) s.chain->push_audio(in.data(), in.size());
   if (closing && !s.input_finished) {
-    if (s.resampler) {
-      s.resampled.clear();
-      s.resampler->flush(s.resampled);
-      feed(s.resampled.data(), s.resampled.size());
-    }
-    // protocols.md §1.3: the look-ahead is padded with silence and exactly
-    // N = floor(n·30/sample_rate) frames precede `end`.
-    const std::vector<float> pad(16000 / 2, 0.0f);
-    feed(pad.data(), pad.size());
-    s.extractor.finish();
-    std::lock_guard<std::mutex> l(s.mu);
-    s.frame_limit = s.samples_in * 30 / s.info.sample_rate;
+    s.chain->finish();  // protocols.md §1.3: floor(n·30/rate) frames, the look-ahead padded with silence
+    s.input_finished = true;
   }
-  s.feats.clear();
-  s.extractor.pull(s.feats);
-  if (s.frame_limit != kNoLimit) {  // drop the frames of the padding
-    const std::uint64_t before = s.extractor.frames_ready() - s.feats.size();
-    if (before >= s.frame_limit) s.feats.clear();
-    else if (before + s.feats.size() > s.frame_limit) s.feats.resize(static_cast<std::size_t>(s.frame_limit - before));
-  }
-  std::vector<std::pair<std::uint64_t, core::BehaviourVec>> raw;
-  if (s.gen) {
-    for (const auto& f : s.feats) s.gen->push(f.v);
-    if (closing && !s.input_finished) s.gen->finish();
-    std::vector<float> x;
-    std::uint64_t j = 0;
-    while (s.gen->next_window(x, j)) {
-      windows.emplace_back(&s, j);
-      xbatch.insert(xbatch.end(), x.begin(), x.end());
-    }
-  } else {
-    const int la = s.rules->lookahead_frames();
-    for (const auto& f : s.feats) {
-      const auto y = s.rules->push(f.v);
-      // The rules streamer answers its first `la` pushes with neutral frames that precede
-      // frame 0 (its look-ahead filling up); they are not emitted.
-      if (s.rules->frames_pushed() > static_cast<std::uint64_t>(la)) raw.emplace_back(s.rules->frames_pushed() - la - 1, y);
-    }
-    if (closing && !s.input_finished) {
-      const std::uint64_t base = s.rules->frames_pushed() > static_cast<std::uint64_t>(la) ? s.rules->frames_pushed() - la : 0;
-      const auto rest = s.rules->finish();
-      for (std::size_t k = 0; k < rest.size(); ++k) raw.emplace_back(base + k, rest[k]);
-    }
-    finish_frames(s, raw);
-  }
-  if (closing) s.input_finished = true;
-  return true;
+  std::uint64_t j = 0;
+  while (s.chain->next_window(xbatch, j)) windows.emplace_back(&s, j);
+  collect(s);
 }
 
-void Pipeline::finish_frames(Stream& s, const std::vector<std::pair<std::uint64_t, core::BehaviourVec>>& raw) {
-  for (const auto& [t, v0] : raw) {
-    core::BehaviourVec v = v0;
-    bool finite = true;
-    for (const float x : v) finite = finite && std::isfinite(x);
-    if (!finite) {  // protocols.md §1.3: replaced by the previous frame, logged and counted
-      v = s.raw_frames ? s.last_raw : core::neutral_values();
-      if (s.replaced++ == 0) spdlog::warn("stream {}: non-finite model output at frame {} replaced", s.info.id, t);
-      metrics_.add("behave_nonfinite_frames_total", "", 1, "Model frames replaced because not finite");
-    }
-    s.last_raw = v;
-    ++s.raw_frames;
-    if (s.smoother) {
-      core::BehaviourVec o{};
-      if (s.smoother->push(v, o)) s.pending.push_back({s.next_seq++, o});
-    } else {
-      s.pending.push_back({s.next_seq++, v});
-    }
+// The frames the stream's chain has finished, queued for their release time.
+void Pipeline::collect(Stream& s) {
+  s.chain->pull(s.pending);
+  if (s.chain->frames_replaced() != s.replaced) {  // protocols.md §1.3: replaced, logged once, counted
+    if (s.replaced == 0) spdlog::warn("stream {}: non-finite source output replaced by the previous frame", s.info.id);
+    metrics_.add("behave_nonfinite_frames_total", "", static_cast<double>(s.chain->frames_replaced() - s.replaced),
+                 "Source frames replaced because not finite");
+    s.replaced = s.chain->frames_replaced();
   }
 }
 
@@ -381,8 +286,7 @@ void Pipeline::release(Stream& s, bool all) {
   std::size_t k = 0;
   for (; k < s.pending.size(); ++k) {
     const core::BehaviourFrame& f = s.pending[k];
-    const double t = (static_cast<double>(f.seq) + 0.5) / kFps;
-    if (!all && t + latency_s_ > clock) break;
+    if (!all && f.time_s() + latency_s_ > clock) break;
     auto json = std::make_shared<const std::string>(core::frame_json(f));
     for (Sink* sk : sinks_) sk->frame(s.info, f, json);
     ++s.sent;

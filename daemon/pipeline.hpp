@@ -1,9 +1,9 @@
-// The daemon's streaming pipeline (design.md "Data flow", model.md §10): per stream, audio at
-// the client rate → resampler → features → 120-frame windows every hop → the generator (the
-// windows of every stream due at the same moment batched into one inference) → stitching →
-// causal smoothing and blink → frames stamped with audio time and a sequence number, released
-// to the sinks when the stream clock reaches t + D (D = the announced latency).
-// The rule-based teacher ("model": "rules") replaces the windows and the generator.
+// The daemon's scheduling of its streams (design.md "Threads"): each stream's whole chain is a
+// core::Stream (resampling, features, windows, stitching, causal smoothing and blink: the code
+// `behave generate` and `behave rules` run); the pipeline adds what only a live daemon has:
+// worker threads, the windows of every stream due at the same moment batched into one call of the
+// behaviour source, and the release clock, which hands frame t to the sinks when the stream clock
+// reaches t + D (D = the announced latency).
 //
 // Threads: sources call push() from their own threads (it only copies under the stream's lock);
 // `workers` threads do all the computing; sinks are called from the workers and must not block
@@ -13,17 +13,17 @@
 #include <atomic>
 #include <condition_variable>
 #include <cstdint>
+#include <list>
 #include <memory>
 #include <mutex>
 #include <string>
 #include <thread>
+#include <unordered_map>
 #include <vector>
 
-#include "behave/core/formats.hpp"
-#include "behave/core/generate.hpp"
-#include "behave/core/model.hpp"
-#include "behave/core/postprocess.hpp"
-#include "behave/core/rules.hpp"
+#include "behave/core/behaviour.hpp"
+#include "behave/core/behaviour_source.hpp"
+#include "behave/core/stream.hpp"
 #include "metrics.hpp"
 
 namespace behave::daemon {
@@ -45,11 +45,7 @@ class Sink {
 };
 
 struct PipelineOptions {
-  std::string model_name = "rules";   // hello.model (≤ 64 chars)
-  core::StitchOptions stitch;         // hop, look-ahead, weights, inference mode and seed
-  bool smoothing = true;
-  core::CausalSmoothing smooth = core::CausalSmoothing::defaults();
-  core::RulesOptions rules;           // used when the model is null
+  core::StreamOptions stream;         // each stream's post-processing (smoothing.*)
   int workers = 1;
   int batch_max = 16;
   // Audio a stream may hold unprocessed; beyond it push() drops the oldest (mic, UDP) — the
@@ -63,8 +59,8 @@ class Pipeline {
   struct Stream;
   using StreamPtr = std::shared_ptr<Stream>;
 
-  // model == nullptr: the rule-based teacher. The model must outlive the pipeline.
-  Pipeline(const core::Model* model, PipelineOptions options, Metrics& metrics);
+  // The source (a bundle or the rules teacher) must outlive the pipeline.
+  Pipeline(const core::BehaviourSource& source, PipelineOptions options, Metrics& metrics);
   ~Pipeline();
   Pipeline(const Pipeline&) = delete;
   Pipeline& operator=(const Pipeline&) = delete;
@@ -89,7 +85,8 @@ class Pipeline {
   bool ended(const Stream& s) const;
   const StreamInfo& info(const Stream& s) const;
 
-  // D: hop + model look-ahead + typical feature look-ahead + smoother delay + a compute margin.
+  // D: the stream's declared latency (core::stream_latency: hop + model look-ahead, or the rules'
+  // look-ahead; typical feature look-ahead; smoother delay) + a compute margin.
   double latency_s() const { return latency_s_; }
   // The stages behind D, e.g. "hop 300 ms + model look-ahead 0 ms + features 90 ms + smoother 100 ms + compute 20 ms".
   const std::string& latency_breakdown() const { return latency_breakdown_; }
@@ -98,23 +95,27 @@ class Pipeline {
 
  private:
   void worker_loop();
-  bool process(Stream& s, std::vector<std::pair<Stream*, std::uint64_t>>& windows, std::vector<float>& xbatch);
-  void finish_frames(Stream& s, const std::vector<std::pair<std::uint64_t, core::BehaviourVec>>& raw);
+  void process(Stream& s, std::vector<std::pair<Stream*, std::uint64_t>>& windows, std::vector<float>& xbatch);
+  void collect(Stream& s);
   void release(Stream& s, bool all);
   void emit_end(Stream& s);
+  std::uint64_t next_epoch(const std::string& id);  // under mu_
 
-  const core::Model* model_;
+  const core::BehaviourSource& source_;
   PipelineOptions opt_;
   Metrics& metrics_;
   std::vector<Sink*> sinks_;
   double latency_s_ = 0;
   std::string latency_breakdown_;
-  int smoother_delay_ = 0;
 
   mutable std::mutex mu_;  // streams_, epochs_
   std::condition_variable cv_;
   std::vector<StreamPtr> streams_;
-  std::vector<std::pair<std::string, std::uint64_t>> epochs_;
+  // The last epoch of each stream id, for the ids most recently opened: at most
+  // kRememberedIds; an id forgotten longer ago than that starts again at epoch 1.
+  static constexpr std::size_t kRememberedIds = 4096;
+  std::list<std::pair<std::string, std::uint64_t>> epoch_lru_;  // most recent first
+  std::unordered_map<std::string, std::list<std::pair<std::string, std::uint64_t>>::iterator> epochs_;
   std::vector<std::thread> workers_;
   std::atomic<bool> running_{false};
   std::uint64_t work_seq_ = 0;  // bumped on every push/close (under mu_)

@@ -4,5 +4,5 @@ add_library(behave_net STATIC src/udp_audio.cpp src/http_server.cpp src/http_uti
                               src/greta_zmq.cpp src/vmc.cpp src/paced_sender.cpp)
 add_library(behave::net ALIAS behave_net)
 target_include_directories(behave_net PUBLIC include PRIVATE src)
-target_link_libraries(behave_net PUBLIC behave_defaults behave::core Boost::boost Threads::Threads
+target_link_libraries(behave_net PUBLIC behave_defaults behave::behaviour behave::formats Boost::boost Threads::Threads
                                  PRIVATE spdlog::spdlog PkgConfig::ZMQ nlohmann_json::nlohmann_json)

@@ -31,28 +31,31 @@ behave_test(test_features_golden
 
 behave_test(test_modules_unit
   SOURCES unit/test_core_channels.cpp unit/test_config_reader.cpp unit/test_daemon_config.cpp unit/test_net_udp_audio.cpp
-  LIBS behave::core behave::config behave::net
+  LIBS behave::behaviour behave::common behave::config behave::net
   LABELS "unit")
 
 behave_test(test_core_corpus
   SOURCES unit/test_corpus.cpp unit/test_postprocess.cpp unit/test_formats.cpp unit/test_rules.cpp unit/test_metrics.cpp
-  LIBS behave::core
+  LIBS behave::corpus behave::metrics behave::stream behave::formats behave::rules behave::common
+  LABELS "unit")
+
+# The stream library with a stub behaviour source and the rules teacher (no LibTorch).
+behave_test(test_stream
+  SOURCES unit/test_stream.cpp
+  LIBS behave::stream behave::rules
   LABELS "unit")
 
 # Networks, bundles and training: the translation units that include LibTorch.
 behave_test(test_core_nn
   SOURCES unit/test_nets.cpp unit/test_bundle.cpp unit/test_generate.cpp unit/test_fgd.cpp
-  LIBS behave::core_nn ${TORCH_LIBRARIES}
+  LIBS behave::infer_torch behave::eval behave::common
   LABELS "unit")
-target_include_directories(test_core_nn PRIVATE ${CMAKE_SOURCE_DIR}/core/src)
-target_include_directories(test_core_nn SYSTEM PRIVATE ${TORCH_INCLUDE_DIRS})
 
 behave_test(test_training
   SOURCES unit/test_training.cpp
-  LIBS behave::core_nn ${TORCH_LIBRARIES}
+  LIBS behave::train behave::infer_torch
   LABELS "train")
-target_include_directories(test_training PRIVATE ${CMAKE_SOURCE_DIR}/core/src)
-target_include_directories(test_training SYSTEM PRIVATE ${TORCH_INCLUDE_DIRS})
+target_include_directories(test_training PRIVATE ${CMAKE_SOURCE_DIR}/core/train/src)
 
 behave_test(test_cli
   SOURCES cli/test_cli_features.cpp cli/test_cli_train.cpp cli/test_cli_evaluate.cpp
@@ -68,7 +71,7 @@ target_link_libraries(behave_ws_client PUBLIC behave_defaults Boost::boost Threa
 # The real behaved on loopback (WebSocket, UDP, ZeroMQ, signals).
 behave_test(test_e2e
   SOURCES e2e/test_daemon.cpp
-  LIBS behave_ws_client behave::net behave::core behave::features nlohmann_json::nlohmann_json PkgConfig::ZMQ Boost::boost
+  LIBS behave_ws_client behave::net behave::formats behave::features nlohmann_json::nlohmann_json PkgConfig::ZMQ Boost::boost
   LABELS "e2e")
 target_include_directories(test_e2e PRIVATE net)
 add_dependencies(test_e2e behaved)
@@ -76,7 +79,7 @@ add_dependencies(test_e2e behaved)
 # Wire protocols on loopback: UDP frames and audio ingest, Greta's ZeroMQ stream, VMC/OSC.
 behave_test(test_net
   SOURCES net/test_sinks.cpp net/test_udp_ingest.cpp
-  LIBS behave::net behave::core behave::features spdlog::spdlog PkgConfig::ZMQ Boost::boost nlohmann_json::nlohmann_json
+  LIBS behave::net behave::formats behave::features spdlog::spdlog PkgConfig::ZMQ Boost::boost nlohmann_json::nlohmann_json
   LABELS "net")
 target_include_directories(test_net PRIVATE ${CMAKE_SOURCE_DIR}/net/src)
 
@@ -86,6 +89,11 @@ behave_test(test_net_http
   LIBS behave_ws_client behave::net nlohmann_json::nlohmann_json spdlog::spdlog Boost::boost
   LABELS "net")
 target_include_directories(test_net_http PRIVATE ${CMAKE_SOURCE_DIR}/net/src ${CMAKE_CURRENT_SOURCE_DIR}/net)
+
+# behaved links neither core/train nor core/eval: none of their symbols is in its binary.
+add_test(NAME build.DaemonLinksNeitherTrainerNorEvaluation
+         COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/build/daemon_links.sh $<TARGET_FILE:behaved> $<TARGET_FILE:behave>)
+set_tests_properties(build.DaemonLinksNeitherTrainerNorEvaluation PROPERTIES LABELS "cli")
 
 # The unit file's hardening: systemd-analyze's exposure score (0 = locked down, 10 = none) must
 # stay at most 2.5 (it is 1.8: MemoryDenyWriteExecute is off for oneDNN's JIT, the audio devices

@@ -25,6 +25,7 @@
 #include "behave/core/fgd.hpp"
 #include "behave/core/manifest.hpp"
 #include "behave/core/metrics.hpp"
+#include "behave/core/rng.hpp"
 #include "behave/features/audio.hpp"
 #include "behave/features/extractor.hpp"
 #include "behave/version.hpp"
@@ -202,7 +203,7 @@ m::Sequence crop(m::Sequence s, std::size_t n) {
 std::vector<std::size_t> derangement(std::size_t n, std::uint64_t seed) {
   std::vector<std::size_t> p(n);
   std::iota(p.begin(), p.end(), 0);
-  m::SplitMix64 rng(seed);
+  core::Rng rng(seed);
   for (std::size_t i = n; i > 1; --i) std::swap(p[i - 1], p[rng.below(i - 1)]);
   return p;
 }
@@ -357,8 +358,8 @@ std::vector<std::vector<const float*>> folds_of(const Rows& r) {
 }
 
 json kde_direction(const Rows& fit, const Rows& score) {
-  const m::KdeBandwidth bw = m::kde_select_bandwidth(folds_of(fit), core::metrics::kChannels);
-  const m::KdeScore s = m::kde_score(fit.rows, score.rows, core::metrics::kChannels, bw.h);
+  const m::KdeBandwidth bw = m::kde_select_bandwidth(folds_of(fit), core::kNumOutputs);
+  const m::KdeScore s = m::kde_score(fit.rows, score.rows, core::kNumOutputs, bw.h);
   json cv = json::array();
   for (std::size_t i = 0; i < bw.grid.size(); ++i) cv.push_back({{"h", bw.grid[i]}, {"mean_loglik", num(bw.mean_loglik[i])}});
   return {{"mean", num(s.mean)}, {"std", num(s.std)}, {"h", s.h}, {"n_fit", s.n_fit}, {"n_score", s.n_score}, {"cv", cv}};
@@ -453,7 +454,7 @@ void compute_metrics(Condition& c, const Context& ctx, std::map<std::string, Plo
   {
     const Rows gen = rows_of(c.half_a, a.max_frames, a.seed + 21);
     const Rows real = rows_of(in.real_b, a.max_frames, a.seed + 22);
-    const m::Pca2 p = m::pca2(real.rows, gen.rows, core::metrics::kChannels);
+    const m::Pca2 p = m::pca2(real.rows, gen.rows, core::kNumOutputs);
     M["pca"] = {{"shift", num(p.shift)}, {"spread", num(p.spread)},
                 {"explained_ratio", {p.explained_ratio[0], p.explained_ratio[1]}}, {"n_real", real.rows.size()},
                 {"n_generated", gen.rows.size()}};

@@ -10,9 +10,9 @@
 #include <string>
 
 #include "behave/core/formats.hpp"
-#include "behave/core/generate.hpp"
 #include "behave/core/model.hpp"
 #include "behave/core/postprocess.hpp"
+#include "behave/core/stream.hpp"
 #include "behave/features/audio.hpp"
 #include "behave/features/extractor.hpp"
 
@@ -48,69 +48,53 @@ int run_generate(const GenerateArgs& a) {
     std::fprintf(stderr, "behave generate: %s\n", e.what());
     return 1;
   }
-  const features::Features f = features::extract(audio);
-  if (f.frames.empty()) {
+  const std::uint64_t n_frames = audio.size() * static_cast<std::uint64_t>(core::kFps) / features::kSampleRateHz;
+  if (n_frames == 0) {
     std::fprintf(stderr, "behave generate: %s: too short: %.3f s of audio gives no 30 fps frame\n", a.input.c_str(),
                  info.duration_s());
     return 1;
   }
-  std::vector<std::array<float, 27>> feats;
-  feats.reserve(f.frames.size());
-  for (const auto& fr : f.frames) feats.push_back(fr.v);
-
-  core::StitchOptions so;
-  so.hop_frames = a.hop;
-  so.lookahead_frames = static_cast<int>(std::ceil(a.lookahead_ms * 30.0 / 1000.0 - 1e-9));
-  so.weights = a.weights == "hann" ? core::StitchOptions::Weights::hann : core::StitchOptions::Weights::uniform;
-  so.inference.seed = a.seed;
-  so.inference.stochastic = a.stochastic == "dropout" ? core::Stochastic::dropout
-                            : a.stochastic == "noise" ? core::Stochastic::noise
-                                                      : core::Stochastic::none;
-  if (so.inference.stochastic == core::Stochastic::noise && model->manifest().architecture.kind != core::ModelKind::cgan) {
-    std::fprintf(stderr, "behave generate: --stochastic noise needs a CGAN bundle; %s is %s\n", a.bundle.c_str(),
-                 core::architecture_name(model->manifest().architecture.kind).c_str());
-    return 2;
-  }
-  const bool bar = !a.quiet && isatty(STDERR_FILENO) && feats.size() > 30 * 120;
-  std::vector<core::BehaviourVec> seq;
+  core::WindowOptions wo;
+  wo.hop_frames = a.hop;
+  wo.lookahead_frames = static_cast<int>(std::ceil(a.lookahead_ms * core::kFps / 1000.0 - 1e-9));
+  wo.weights = core::weights_from_name(a.weights);
+  core::InferenceOptions io;
+  io.seed = a.seed;
+  io.stochastic = core::stochastic_from_name(a.stochastic);
+  std::unique_ptr<core::ModelSource> source;
   try {
-    core::check_stitch_options(so, model->window_frames());
-    seq = core::generate_sequence(*model, feats, so, [&](double p) {
-      if (bar) std::fprintf(stderr, "\rbehave generate: %5.1f %%", 100.0 * p);
-    });
+    source = std::make_unique<core::ModelSource>(*model, wo, io);
   } catch (const std::invalid_argument& e) {
     std::fprintf(stderr, "behave generate: %s\n", e.what());
     return 2;
   }
+  // The stream library over the whole file: the daemon's code path. "causal" keeps its
+  // smoothers and blink rule; "paper" and "none" take the raw frames.
+  core::StreamOptions so;
+  so.causal_post = a.smoothing == "causal";
+  const bool bar = !a.quiet && isatty(STDERR_FILENO) && n_frames > 30 * 120;
+  std::vector<core::BehaviourFrame> frames = core::run_offline(*source, so, audio, features::kSampleRateHz, 16, [&](double p) {
+    if (bar) std::fprintf(stderr, "\rbehave generate: %5.1f %%", 100.0 * p);
+  });
   if (bar) std::fprintf(stderr, "\r%40s\r", "");
 
-  // Post-processing: the paper's offline filters, the daemon's causal ones, or none.
-  core::BlinkRule blink;
-  blink.range_min = model->manifest().outputs[27].min;
-  blink.range_max = model->manifest().outputs[27].max;
   std::vector<std::string> log;
-  if (a.smoothing == "paper") {
+  if (a.smoothing == "paper") {  // the paper's offline filters over the whole sequence
+    std::vector<core::BehaviourVec> seq;
+    seq.reserve(frames.size());
+    for (const auto& f : frames) seq.push_back(f.v);
+    core::BlinkRule blink;
+    const auto r = source->au45_range();
+    blink.range_min = r[0];
+    blink.range_max = r[1];
     log = core::postprocess_offline(seq, core::OfflineSmoothing{}, blink);
+    for (std::size_t k = 0; k < frames.size(); ++k) frames[k].v = seq[k];
   } else if (a.smoothing == "causal") {
-    core::CausalSmoothing cs = core::CausalSmoothing::defaults();
-    cs.blink = blink;
-    core::CausalSmoother sm(cs);
-    std::vector<core::BehaviourVec> out;
-    out.reserve(seq.size());
-    core::BehaviourVec o{};
-    for (const auto& fr : seq)
-      if (sm.push(fr, o)) out.push_back(o);
-    for (const auto& held : sm.flush()) out.push_back(held);
-    out.resize(seq.size());
-    seq.swap(out);
-    log.push_back("causal smoothers, aligned delay " + std::to_string(sm.delay_frames()) + " frames (content time kept)");
+    log.push_back("causal smoothers and blink rule, aligned delay " +
+                  std::to_string(static_cast<int>(std::lround(core::stream_latency(*source, so).smoother_s * core::kFps))) +
+                  " frames (content time kept)");
   }
 
-  std::vector<core::BehaviourFrame> frames(seq.size());
-  for (std::size_t k = 0; k < seq.size(); ++k) {
-    frames[k].seq = k;
-    frames[k].v = seq[k];
-  }
   std::ofstream out(a.output, std::ios::binary);
   if (!out) {
     std::fprintf(stderr, "behave generate: %s: cannot write\n", a.output.c_str());
@@ -119,7 +103,7 @@ int run_generate(const GenerateArgs& a) {
   try {
     if (a.format == "greta") core::write_greta_csv(out, frames);
     else if (a.format == "openface") core::write_openface_csv(out, frames);
-    else core::write_jsonl(out, frames, model->manifest().name, info.duration_s());
+    else core::write_jsonl(out, frames, source->name(), info.duration_s());
   } catch (const std::invalid_argument& e) {
     std::fprintf(stderr, "behave generate: %s\n", e.what());
     return 1;
@@ -135,8 +119,8 @@ int run_generate(const GenerateArgs& a) {
                 a.output.c_str());
     std::printf("  frames      %zu at 30 fps, format %s%s\n", frames.size(), a.format.c_str(),
                 a.format == "greta" ? " (resampled to Greta's 25 fps)" : "");
-    std::printf("  windows     hop %d frames, look-ahead %d frames, %s weights, stochastic %s\n", so.hop_frames,
-                so.lookahead_frames, a.weights.c_str(), a.stochastic.c_str());
+    std::printf("  windows     hop %d frames, look-ahead %d frames, %s weights, stochastic %s\n", wo.hop_frames,
+                wo.lookahead_frames, a.weights.c_str(), a.stochastic.c_str());
     for (const auto& l : log) std::printf("  smoothing   %s\n", l.c_str());
     std::printf("  time        %.2f s (%.0fx real time)\n", secs, secs > 0 ? info.duration_s() / secs : 0.0);
   }
@@ -166,9 +150,9 @@ void add_generate_command(CLI::App& app, int& exit_code) {
   cmd->add_option("--lookahead-ms", a->lookahead_ms, "Model look-ahead: average the windows ending up to this much after a frame")
       ->check(CLI::Range(0.0, 4000.0))
       ->default_val(0);
-  cmd->add_option("--weights", a->weights, "Overlap weights: uniform or hann")->check(CLI::IsMember({"uniform", "hann"}))->default_val("uniform");
+  cmd->add_option("--weights", a->weights, "Overlap weights: uniform or hann")->check(CLI::IsMember(core::weights_names()))->default_val("uniform");
   cmd->add_option("--stochastic", a->stochastic, "none (eval mode), dropout, or noise (CGAN)")
-      ->check(CLI::IsMember({"none", "dropout", "noise"}))
+      ->check(CLI::IsMember(core::stochastic_names()))
       ->default_val("none");
   cmd->add_option("--seed", a->seed, "Seed of the stochastic modes (reseeded per window)")->default_val(0);
   cmd->add_flag("-q,--quiet", a->quiet, "No summary, no progress");

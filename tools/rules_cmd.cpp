@@ -7,6 +7,7 @@
 
 #include "behave/core/formats.hpp"
 #include "behave/core/rules.hpp"
+#include "behave/core/stream.hpp"
 #include "behave/features/audio.hpp"
 #include "behave/features/extractor.hpp"
 
@@ -15,7 +16,7 @@ namespace behave::tools {
 namespace {
 
 struct RulesArgs {
-  std::string input, output, format = "openface";
+  std::string input, output, format = "openface", smoothing = "none";
   std::uint64_t seed = 1;
   bool quiet = false;
 };
@@ -29,27 +30,22 @@ int run_rules(const RulesArgs& a) {
     std::fprintf(stderr, "behave rules: %s\n", e.what());
     return 1;
   }
-  const features::Features f = features::extract(audio);
-  if (f.frames.empty()) {
+  if (audio.size() * static_cast<std::uint64_t>(core::kFps) / features::kSampleRateHz == 0) {
     std::fprintf(stderr, "behave rules: %s: too short: %.3f s of audio gives no 30 fps frame\n", a.input.c_str(), info.duration_s());
     return 1;
   }
-  std::vector<core::RulesInput> x;
-  x.reserve(f.frames.size());
-  for (const auto& fr : f.frames) x.push_back(fr.v);
   core::RulesOptions o;
   o.seed = a.seed;
-  std::vector<core::RulesOutput> y;
+  // The stream library over the whole file, as the daemon runs the teacher; "causal" adds the
+  // daemon's smoothers.
+  core::StreamOptions so;
+  so.causal_post = a.smoothing == "causal";
+  std::vector<core::BehaviourFrame> frames;
   try {
-    y = core::rules_behaviour(x, o);
+    frames = core::run_offline(core::RulesSource(o), so, audio, features::kSampleRateHz);
   } catch (const std::invalid_argument& e) {
     std::fprintf(stderr, "behave rules: %s: %s\n", a.input.c_str(), e.what());
     return 1;
-  }
-  std::vector<core::BehaviourFrame> frames(y.size());
-  for (std::size_t k = 0; k < y.size(); ++k) {
-    frames[k].seq = k;
-    frames[k].v = y[k];
   }
   std::ofstream out(a.output, std::ios::binary);
   if (!out) {
@@ -84,6 +80,9 @@ void add_rules_command(CLI::App& app, int& exit_code) {
       ->check(CLI::IsMember({"greta", "openface", "jsonl"}))
       ->default_val("openface");
   cmd->add_option("--seed", a->seed, "Seed of every stochastic rule")->default_val(1);
+  cmd->add_option("--smoothing", a->smoothing, "none (the teacher's own tracks) or causal (the daemon's smoothers, as behaved plays it)")
+      ->check(CLI::IsMember({"none", "causal"}))
+      ->default_val("none");
   cmd->add_flag("-q,--quiet", a->quiet, "No summary");
   cmd->footer("Example:\n  behave rules speech.wav -o speech.csv --seed 3\n\n"
               "Exit status: 0 on success, 1 when the audio cannot be used, 2 on a usage error.");

@@ -15,6 +15,11 @@
 
 namespace behave::config {
 
+using core::ObjectReader;
+using core::parse_json;
+using core::show_json;
+using core::closest_match;
+
 namespace {
 
 using ojson = nlohmann::ordered_json;
@@ -113,6 +118,11 @@ std::string check_origin(const std::string& o) {
 }
 
 std::string check_target(const std::string& s) { return check_host_port(s, false); }
+std::string check_host_port_or_zero(const std::string& s) { return check_host_port(s, true); }
+std::string check_bind_host(const std::string& s) {
+  const std::string why = check_host(s);
+  return why.empty() ? why : why + " (expected an IPv4 or IPv6 address or a host name, e.g. 127.0.0.1, ::1, 0.0.0.0)";
+}
 
 std::string check_shape(const std::string& s) {
   if (s.empty() || s.size() > 64) return "a blend shape name must be 1-64 bytes";
@@ -271,7 +281,7 @@ void read_source(ObjectReader r, SourceConfig& c) {
 }
 
 void read_http(ObjectReader r, HttpConfig& c) {
-  r.read_host("bind", c.bind);
+  r.read_checked("bind", c.bind, &check_bind_host);
   r.read("port", c.port, 0, 65535);
   if (const nlohmann::json* v = r.get("token")) {
     if (!v->is_string()) throw ConfigError(r.path_of("token") + " (value not shown): must be a string");
@@ -320,7 +330,7 @@ void read_udp_out(ObjectReader r, UdpOutConfig& c) {
 
 void read_udp_in(ObjectReader r, UdpInConfig& c) {
   r.read("enabled", c.enabled);
-  r.read_host_port("bind", c.bind, true);
+  r.read_checked("bind", c.bind, &check_host_port_or_zero);
   r.read("jitter_ms", c.jitter_ms, 0, 1000);
   r.read("max_gap_s", c.max_gap_s, 0.05, 60.0);
   r.read("idle_s", c.idle_s, 0.1, 3600.0);
@@ -335,14 +345,14 @@ void read_udp_in(ObjectReader r, UdpInConfig& c) {
 void read_greta(ObjectReader r, GretaConfig& c) {
   ObjectReader z = r.child("zmq");
   z.read("enabled", c.zmq.enabled);
-  z.read_zmq_tcp_endpoint("endpoint", c.zmq.endpoint);
+  z.read_checked("endpoint", c.zmq.endpoint, &check_zmq_tcp_endpoint);
   z.read("header_interval_s", c.zmq.header_interval_s, 0.1, 60.0);
   read_enum_as(z, "au_c", c.zmq.au_c, kAuC);
   z.read("invert_gaze_y", c.zmq.invert_gaze_y);
   z.finish();
   ObjectReader a = r.child("asap");
   a.read("enabled", c.asap.enabled);
-  a.read_host_port("connect", c.asap.connect, false);
+  a.read_checked("connect", c.asap.connect, &check_target);
   a.read("retry_s", c.asap.retry_s, 0.1, 600.0);
   a.finish();
   r.finish();
@@ -389,7 +399,7 @@ void read_au_map(ObjectReader& vmc, std::map<std::string, std::vector<BlendTarge
 
 void read_vmc(ObjectReader r, VmcConfig& c) {
   r.read("enabled", c.enabled);
-  r.read_host_port("target", c.target, false);
+  r.read_checked("target", c.target, &check_target);
   r.read("bundle", c.bundle);
   r.read("max_datagram", c.max_datagram, 256, 65507);
   read_enum_as(r, "eyes", c.eyes, kEyes);

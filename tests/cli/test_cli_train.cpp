@@ -256,7 +256,8 @@ TEST(BundledModel, LoadsAndGeneratesForTheSampleSpeech) {
       ASSERT_LE(f[k], 5.0);
     }
   }
-  EXPECT_EQ(rows, 740u);
+  // protocols.md §1.3, as the daemon: floor(n·30/16000) frames for n = 395,680 samples (24.73 s).
+  EXPECT_EQ(rows, 741u);
 
   // It moves like its teacher: on every channel, the std of its output for the sample is within
   // [0.25, 4]x the teacher's (mean over 5 seeds). A model that regresses to the mean fails this

@@ -467,18 +467,17 @@ TEST(DaemonE2E, BadConfigurationsAreRefusedAtStartWithThePath) {
 }
 
 // model.md §10 invariant, end to end: the sample speech streamed through the daemon (WebSocket
-// ingest, as fast as it takes it) gives the frames of `behave generate --smoothing causal` on the
-// same file with the same bundle. The daemon pads the end of a stream with silence (protocols.md
-// §1.3) where the offline extractor stops at the last sample, so the last 20 frames (within the
-// feature look-ahead of the end, plus the smoother) are left out; everything before must agree
-// to the JSON's printed precision (3 decimals for AUs, 4 for angles): 2e-3.
-TEST(DaemonE2E, StreamingEqualsOfflineGeneration) {
-  const std::string bundle = std::string(BEHAVE_SOURCE_DIR) + "/models/default";
-  ASSERT_TRUE(fs::exists(bundle + "/manifest.json")) << "the bundled model (issue 5)";
+// ingest, as fast as it takes it) gives exactly the frames of the offline tool on the same file
+// with the same source and options: `behave generate --smoothing causal` for the bundled model,
+// `behave rules --smoothing causal` for the rules teacher. Both run the same stream library, so
+// every frame, the last ones included (the end padded with silence, protocols.md §1.3), is the
+// same message, number for number, and there are floor(n·30/16000) = 741 of them.
+void expect_streaming_equals_offline(const std::string& model, const std::vector<std::string>& offline_cmd) {
   const std::string dir = temp_dir("stream_offline");
-  RunResult r = run_program("behave", {"generate", kSample, "-m", bundle, "--smoothing", "causal", "--format", "jsonl", "-q",
-                                       "-o", dir + "/offline.jsonl"},
-                            300);
+  std::vector<std::string> args = offline_cmd;
+  for (const std::string a : {"--smoothing", "causal", "--format", "jsonl", "-q", "-o"}) args.push_back(a);
+  args.push_back(dir + "/offline.jsonl");
+  RunResult r = run_program("behave", args, 300);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   std::vector<json> offline;
   {
@@ -490,23 +489,29 @@ TEST(DaemonE2E, StreamingEqualsOfflineGeneration) {
   }
   Ports p;
   json c = json::parse(config(p));
-  c["model"] = bundle;
+  c["model"] = model;
   // Unpaced ingest returns frames in bursts of hundreds: a queue that holds them all (with the
   // default 60 the newest frames win and older ones are dropped, by design).
   c["ws"] = {{"send_queue", 2000}};
   Daemon d(c.dump());
   const std::vector<json> live = ingest_frames(p.http, "file", 30.0, 60);
-  ASSERT_GT(live.size(), 700u);
-  ASSERT_GE(offline.size(), live.size() - 2);
-  double worst = 0;
-  for (std::size_t i = 0; i + 20 < live.size(); ++i) {
-    ASSERT_EQ(live[i]["seq"], offline[i]["seq"]);
-    for (const char* key : {"au", "head", "gaze", "gaze_angle"})
-      for (std::size_t k = 0; k < live[i][key].size(); ++k)
-        worst = std::max(worst, std::abs(live[i][key][k].get<double>() - offline[i][key][k].get<double>()));
-  }
-  EXPECT_LE(worst, 2e-3) << "largest difference over " << live.size() - 20 << " frames";
+  EXPECT_EQ(live.size(), 741u);
+  ASSERT_EQ(live.size(), offline.size());
+  std::size_t differ = 0;
+  for (std::size_t i = 0; i < live.size(); ++i)
+    if (live[i] != offline[i] && differ++ < 3) ADD_FAILURE() << "frame " << i << ":\n live    " << live[i] << "\n offline " << offline[i];
+  EXPECT_EQ(differ, 0u) << "frames that differ, of " << live.size();
   d.signal(SIGTERM);
   EXPECT_EQ(d.wait(), 0);
   fs::remove_all(dir);
+}
+
+TEST(DaemonE2E, StreamingEqualsOfflineGeneration) {
+  const std::string bundle = std::string(BEHAVE_SOURCE_DIR) + "/models/default";
+  ASSERT_TRUE(fs::exists(bundle + "/manifest.json")) << "the bundled model (issue 5)";
+  expect_streaming_equals_offline(bundle, {"generate", kSample, "-m", bundle});
+}
+
+TEST(DaemonE2E, StreamingEqualsOfflineForTheRulesTeacher) {
+  expect_streaming_equals_offline("rules", {"rules", kSample});
 }

@@ -91,7 +91,7 @@ class Bundle : public ::testing::Test {
     for (auto& [k, v] : params) ar.write(k, v, false);
     for (auto& [k, v] : buffers) ar.write(k, v, true);
     ar.save_to(d + "/generator.pt");
-    const std::string sha = sha256_file(d + "/generator.pt");
+    const std::string sha = bundle_file_sha256(d + "/generator.pt");
     edit_manifest(d, [&](nlohmann::json& j) { j["weights"]["sha256"] = sha; });
   }
   static std::string load_error(const std::string& d) {
@@ -248,7 +248,7 @@ TEST_F(Bundle, WeightsDamage) {
                  "generator.pt", "down1.bn2.running_var has 1 values <= 0");
   expect_refused(damaged("notorch", [](const std::string& d) {
                    std::ofstream(d + "/generator.pt") << "not an archive";
-                   const std::string sha = sha256_file(d + "/generator.pt");
+                   const std::string sha = bundle_file_sha256(d + "/generator.pt");
                    edit_manifest(d, [&](nlohmann::json& j) { j["weights"]["sha256"] = sha; });
                  }),
                  "generator.pt", "not a readable LibTorch archive");

@@ -2,8 +2,10 @@
 
 #include <functional>
 
-#include "behave/config/json_reader.hpp"
+#include "behave/config/addresses.hpp"
+#include "behave/core/json_reader.hpp"
 
+using namespace behave::core;
 using namespace behave::config;
 
 namespace {

@@ -747,11 +747,12 @@ TEST_F(CorpusTest, CorpusJsonIsValidatedStrictly) {
     EXPECT_TRUE(contains(e, "corpus.json") && contains(e, part)) << json << "\n -> " << e;
   };
   expect_error(R"({"nmae": "x"})",
-               "corpus.json: nmae: unknown key (allowed here: name, description, licence, openface_version, files)");
+               "corpus.json: nmae: unknown key; did you mean \"name\"? (allowed here: name, description, licence, openface_version, "
+               "files)");
   expect_error(R"({"name": 5})", "corpus.json: name = 5: must be a string");
   expect_error(R"({"files": {"a": {"split": "test"}}})", "files.a.split = \"test\": must be one of \"train\", \"val\"");
-  expect_error(R"({"files": {"a": {"speakr": "x"}}})", "files.a.speakr: unknown key (allowed here: speaker, split)");
-  expect_error(R"({"files": {"a": {"speaker": ""}}})", "files.a.speaker = \"\": must be a non-empty string");
+  expect_error(R"({"files": {"a": {"speakr": "x"}}})", "files.a.speakr: unknown key; did you mean \"speaker\"? (allowed here: speaker, split)");
+  expect_error(R"({"files": {"a": {"speaker": ""}}})", "corpus.json: files.a.speaker = \"\": must not be empty");
   expect_error(R"({"files": {"a": "s1"}})", "files.a = \"s1\": must be an object");
   expect_error(R"({"files": []})", "files = []: must be an object");
   expect_error(R"([1, 2])", "(root) = [1,2]: must be an object");

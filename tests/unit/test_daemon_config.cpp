@@ -18,6 +18,8 @@
 #endif
 
 using namespace behave::config;
+using behave::core::closest_match;
+using behave::core::parse_json;
 using nlohmann::json;
 namespace fs = std::filesystem;
 

@@ -8,6 +8,7 @@
 #include "behave/core/fgd.hpp"
 #include "behave/core/manifest.hpp"
 #include "behave/core/metrics.hpp"
+#include "behave/core/rng.hpp"
 #include "wav.hpp"
 
 using namespace behave::core;
@@ -18,13 +19,13 @@ namespace {
 // Windows on a two-dimensional manifold: a·p(t, c) + b·q(t, c) around 0.5, with fixed smooth
 // patterns p and q and random (a, b) per window, so an autoencoder can learn them.
 std::vector<FgdWindow> windows(int n, std::uint64_t seed) {
-  metrics::SplitMix64 rng(seed);
-  std::vector<FgdWindow> w(static_cast<std::size_t>(n), FgdWindow(kFgdWindow * kFgdChannels));
+  Rng rng(seed);
+  std::vector<FgdWindow> w(static_cast<std::size_t>(n), FgdWindow(kWindowFrames * kNumOutputs));
   for (auto& x : w) {
     const double a = 0.6 * rng.uniform() - 0.3, b = 0.6 * rng.uniform() - 0.3;
-    for (int c = 0; c < kFgdChannels; ++c)
-      for (int t = 0; t < kFgdWindow; ++t)
-        x[static_cast<std::size_t>(t * kFgdChannels + c)] =
+    for (int c = 0; c < kNumOutputs; ++c)
+      for (int t = 0; t < kWindowFrames; ++t)
+        x[static_cast<std::size_t>(t * kNumOutputs + c)] =
             static_cast<float>(0.5 + a * std::sin(0.1 * t + 0.3 * c) + b * std::cos(0.05 * t * (1 + c % 3)));
   }
   return w;
@@ -106,7 +107,7 @@ TEST(Fgd, RefusesBadWindows) {
     EXPECT_NE(std::string(e.what()).find("window 2 has 3359 values"), std::string::npos) << e.what();
   }
   w = windows(4, 1);
-  w[1][5 * kFgdChannels + 3] = std::nanf("");
+  w[1][5 * kNumOutputs + 3] = std::nanf("");
   try {
     FgdEncoder::train(w, {}, info);
     FAIL();

@@ -9,6 +9,7 @@
 #include <string>
 
 #include "behave/core/metrics.hpp"
+#include "behave/core/rng.hpp"
 
 using namespace behave::core;
 using namespace behave::core::metrics;
@@ -17,15 +18,11 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-// Box–Muller on SplitMix64: seeded standard normal draws, identical on every platform.
+// Seeded standard normal draws, identical on every platform (core::Rng, rng.hpp).
 struct Gauss {
-  SplitMix64 rng;
+  Rng rng;
   explicit Gauss(std::uint64_t seed) : rng(seed) {}
-  double operator()() {
-    double u1 = rng.uniform();
-    while (u1 <= 0) u1 = rng.uniform();
-    return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * kPi * rng.uniform());
-  }
+  double operator()() { return rng.normal(); }
 };
 
 std::vector<float> gaussian_rows(std::size_t n, int d, double sigma, std::uint64_t seed) {
@@ -61,20 +58,6 @@ void expect_invalid(F fn, const std::string& part) {
 }  // namespace
 
 // ---- Helpers -------------------------------------------------------------------------------------
-
-TEST(MetricsHelpers, SplitMix64MatchesTheReferenceSequence) {
-  // Vigna's splitmix64.c seeded with 0: the first output is 0xE220A8397B1DCDAF.
-  SplitMix64 r(0);
-  EXPECT_EQ(r.next(), 0xE220A8397B1DCDAFull);
-  SplitMix64 a(42), b(42);
-  for (int i = 0; i < 100; ++i) EXPECT_EQ(a.next(), b.next());
-  SplitMix64 u(7);
-  for (int i = 0; i < 1000; ++i) {
-    const double v = u.uniform();
-    EXPECT_GE(v, 0.0);
-    EXPECT_LT(v, 1.0);
-  }
-}
 
 TEST(MetricsHelpers, SubsampleIsSeededSortedAndDistinct) {
   const auto a = subsample(1000, 50, 9), b = subsample(1000, 50, 9), c = subsample(1000, 50, 10);

@@ -20,7 +20,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "behave/config/json_reader.hpp"  // ConfigError
+#include "behave/config/addresses.hpp"  // ConfigError
 
 namespace behave::config {
 

@@ -1,0 +1,12 @@
+# Two link units: the metrics need no LibTorch, the FGD encoder does.
+add_library(behave_metrics STATIC src/metrics.cpp)
+add_library(behave::metrics ALIAS behave_metrics)
+target_include_directories(behave_metrics PUBLIC include)
+target_link_libraries(behave_metrics PUBLIC behave_defaults behave::behaviour PRIVATE behave::common)
+
+add_library(behave_eval STATIC src/fgd.cpp)
+add_library(behave::eval ALIAS behave_eval)
+target_include_directories(behave_eval PUBLIC include)
+target_link_libraries(behave_eval
+  PUBLIC behave_defaults behave::metrics behave::behaviour
+  PRIVATE behave::infer_torch behave::common)
