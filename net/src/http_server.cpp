@@ -10,15 +10,12 @@
 #include "behave/net/http_server.hpp"
 
 #include <algorithm>
-#include <array>
 #include <atomic>
 #include <chrono>
-#include <condition_variable>
 #include <deque>
 #include <filesystem>
 #include <fstream>
 #include <limits>
-#include <mutex>
 #include <optional>
 #include <stdexcept>
 #include <thread>
@@ -37,27 +34,22 @@
 #include <spdlog/logger.h>
 
 #include "http_util.hpp"
+#include "server_context.hpp"
 
 namespace behave::net {
 
-namespace asio = boost::asio;
 namespace beast = boost::beast;
 namespace http = beast::http;
 namespace websocket = beast::websocket;
-namespace fs = std::filesystem;
-using tcp = asio::ip::tcp;
-using Clock = std::chrono::steady_clock;
+using detail::Clock;
+using detail::ClientSlot;
+using detail::ServerContext;
+using detail::secs;
+using detail::tcp;
+namespace asio = detail::asio;
+namespace fs = detail::fs;
 
 namespace {
-
-Clock::duration secs(double s) {
-  return std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(s));
-}
-
-std::string endpoint_string(const tcp::endpoint& ep) {
-  const auto a = ep.address();
-  return (a.is_v6() ? "[" + a.to_string() + "]" : a.to_string()) + ":" + std::to_string(ep.port());
-}
 
 enum class MsgKind : std::uint8_t { hello, frame, end };
 struct Msg {
@@ -65,22 +57,6 @@ struct Msg {
   MsgKind kind = MsgKind::frame;
   std::string stream;
 };
-
-// behave_ingest_errors_total{code}: every code an ingest session can get; "other" for unknown
-// codes returned by ServerHandler::ingest_start.
-constexpr std::array<const char*, 13> kIngestCodes = {
-    "bad_json",   "unknown_type",      "bad_start",       "stream_busy",       "too_many_streams",
-    "already_started", "not_started", "bad_length", "nonfinite_samples", "clipped_samples",
-    "message_too_large", "internal", "other"};
-std::size_t ingest_code_index(std::string_view code) {
-  for (std::size_t i = 0; i + 1 < kIngestCodes.size(); ++i)
-    if (code == kIngestCodes[i]) return i;
-  return kIngestCodes.size() - 1;
-}
-
-enum Refusal { kTooManyClients, kUnauthorized, kForbiddenOrigin, kShuttingDown, kNumRefusals };
-constexpr std::array<const char*, kNumRefusals> kRefusalNames = {"too_many_clients", "unauthorized",
-                                                                 "forbidden_origin", "shutdown"};
 
 class WsSession;
 
@@ -94,10 +70,6 @@ struct HttpServer::Impl {
   void stop();
   void run_io();
   void do_accept();
-  std::vector<detail::MetricFamily> families() const;
-  void count_ingest_error(std::string_view code) { ingest_errors[ingest_code_index(code)].fetch_add(1); }
-  bool reserve(bool ingest);
-  void release(bool ingest);
 
   // Hub, on the hub strand only.
   void hub_register(const std::weak_ptr<WsSession>& w, std::uint64_t sid, bool ingest, const std::string& target);
@@ -113,11 +85,7 @@ struct HttpServer::Impl {
   void hub_send_all(const std::vector<std::uint64_t>& sids, const Msg& m);
   void hub_retarget_auto();
 
-  HttpServerOptions opt;
-  ServerHandler& handler;
-  std::shared_ptr<spdlog::logger> log;
-  Clock::duration tick;             // session housekeeping period
-  fs::path web_root;                // canonical, empty = none
+  ServerContext ctx;
 
   std::unique_ptr<asio::io_context> ioc;
   std::optional<asio::strand<asio::io_context::executor_type>> hub;
@@ -126,16 +94,8 @@ struct HttpServer::Impl {
   std::optional<asio::executor_work_guard<asio::io_context::executor_type>> work;
   std::vector<std::thread> threads;
 
-  std::atomic<bool> start_called{false}, running{false}, stopping{false}, stopped{false};
+  std::atomic<bool> start_called{false}, running{false}, stopped{false};
   std::atomic<std::uint16_t> bound_port{0};
-  std::atomic<std::uint64_t> next_session{1};
-
-  std::atomic<std::int64_t> ws_clients{0}, ws_ingest_clients{0}, open_ingest_streams{0};
-  std::atomic<std::uint64_t> frames_dropped{0}, too_large{0}, clipped_samples{0};
-  std::array<std::atomic<std::uint64_t>, kIngestCodes.size()> ingest_errors{};
-  std::array<std::atomic<std::uint64_t>, kNumRefusals> refused{};
-  std::mutex live_mu;
-  std::condition_variable live_cv;
 
   struct HubStream {
     std::shared_ptr<const std::string> hello;
@@ -161,7 +121,8 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
  public:
   enum class Kind { frames, ingest };
 
-  WsSession(HttpServer::Impl& srv, beast::tcp_stream&& stream, Kind kind, std::string target, std::string remote)
+  WsSession(HttpServer::Impl& srv, beast::tcp_stream&& stream, ClientSlot slot, Kind kind, std::string target,
+            std::string remote)
       : srv_(srv),
         ws_(std::move(stream)),
         ex_(ws_.get_executor()),
@@ -169,19 +130,19 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
         poll_timer_(ex_),
         kind_(kind),
         target_(std::move(target)),
-        id_(srv.next_session.fetch_add(1)),
-        remote_(std::move(remote)) {}
+        id_(srv.ctx.next_session.fetch_add(1)),
+        remote_(std::move(remote)),
+        slot_(std::move(slot)) {}
 
   ~WsSession() {
     if (stream_open_) {  // only when the io_context is destroyed with the session still open
-      srv_.open_ingest_streams.fetch_sub(1);
+      srv_.ctx.open_ingest_streams.fetch_sub(1);
       try {
-        srv_.handler.ingest_stop(id_, srv_.stopping ? "shutdown" : "disconnect");
+        srv_.ctx.handler.ingest_stop(id_, srv_.ctx.stopping ? "shutdown" : "disconnect");
       } catch (const std::exception& e) {
-        srv_.log->error("ws {}: ingest_stop threw: {}", id_, e.what());
+        srv_.ctx.log->error("ws {}: ingest_stop threw: {}", id_, e.what());
       }
     }
-    srv_.release(kind_ == Kind::ingest);
   }
 
   const asio::any_io_executor& executor() const { return ex_; }
@@ -191,7 +152,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     req_ = std::move(req);
     beast::get_lowest_layer(ws_).expires_never();
     websocket::stream_base::timeout t{};
-    t.handshake_timeout = secs(srv_.opt.handshake_timeout_s);
+    t.handshake_timeout = secs(srv_.ctx.opt.handshake_timeout_s);
     t.idle_timeout = websocket::stream_base::none();
     t.keep_alive_pings = false;
     ws_.set_option(t);
@@ -221,7 +182,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   // stop(): flush what is queued, then error shutdown and close 1001 (bounded by shutdown_grace_s).
   void shutdown() {
     if (finished_) return;
-    const auto deadline = Clock::now() + secs(srv_.opt.shutdown_grace_s);
+    const auto deadline = Clock::now() + secs(srv_.ctx.opt.shutdown_grace_s);
     force_deadline_ = std::min(force_deadline_, deadline);
     if (!accepted_) return;  // on_accept will see `stopping`
     end_stream("shutdown");
@@ -237,33 +198,33 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
 
   void on_accept(beast::error_code ec) {
     if (ec) {
-      srv_.log->debug("ws {} {}: handshake failed: {}", id_, remote_, ec.message());
+      srv_.ctx.log->debug("ws {} {}: handshake failed: {}", id_, remote_, ec.message());
       return;
     }
     accepted_ = true;
     const auto now = Clock::now();
     last_rx_ = last_audio_ = no_stream_since_ = now;
-    next_ping_ = now + secs(srv_.opt.ping_interval_s);
-    srv_.log->info("ws {} {}: {} connected{}", id_, remote_, kind_ == Kind::ingest ? "/v1/ingest" : "/v1/frames",
+    next_ping_ = now + secs(srv_.ctx.opt.ping_interval_s);
+    srv_.ctx.log->info("ws {} {}: {} connected{}", id_, remote_, kind_ == Kind::ingest ? "/v1/ingest" : "/v1/frames",
                    kind_ == Kind::frames ? " (stream " + target_ + ")" : std::string());
     asio::post(*srv_.hub, [impl = &srv_, w = weak_from_this(), sid = id_, ing = kind_ == Kind::ingest, t = target_] {
       impl->hub_register(w, sid, ing, t);
     });
     arm_tick();
-    if (srv_.stopping) shutdown();
+    if (srv_.ctx.stopping) shutdown();
     do_read();
   }
 
   // ---- housekeeping: pings, dead peers, idle streams, sockets without stream, forced close
   void arm_tick() {
-    tick_timer_.expires_after(srv_.tick);
+    tick_timer_.expires_after(srv_.ctx.tick);
     tick_timer_.async_wait(beast::bind_front_handler(&WsSession::on_tick, shared_from_this()));
   }
 
   void on_tick(beast::error_code ec) {
     if (ec || finished_) return;
     const auto now = Clock::now();
-    const auto& o = srv_.opt;
+    const auto& o = srv_.ctx.opt;
     if (now >= force_deadline_) {
       force_close("did not close in time");
       return;
@@ -280,10 +241,10 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     }
     if (kind_ == Kind::ingest && !close_queued_) {
       if (stream_open_ && !paused_ && now - last_audio_ > secs(o.ingest_idle_s)) {
-        srv_.log->info("ws {}: stream {} idle for ws.ingest_idle_s, ending it", id_, st_.stream_id);
+        srv_.ctx.log->info("ws {}: stream {} idle for ws.ingest_idle_s, ending it", id_, st_.stream_id);
         end_stream("idle");
       } else if (!stream_open_ && now - no_stream_since_ > secs(o.no_stream_close_s)) {
-        srv_.log->info("ws {}: no stream for ws.no_stream_close_s, closing", id_);
+        srv_.ctx.log->info("ws {}: no stream for ws.no_stream_close_s, closing", id_);
         enqueue(Item{nullptr, false, static_cast<int>(websocket::close_code::normal)});
       }
     }
@@ -305,7 +266,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
         const auto& r = ws_.reason();
         finish("closed by peer (" + std::to_string(r.code) + ")");
       } else {
-        if (ec != asio::error::operation_aborted) srv_.log->debug("ws {}: read: {}", id_, ec.message());
+        if (ec != asio::error::operation_aborted) srv_.ctx.log->debug("ws {}: read: {}", id_, ec.message());
         finish("read: " + ec.message());
         beast::get_lowest_layer(ws_).close();
       }
@@ -313,10 +274,10 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     }
     last_rx_ = Clock::now();
     const bool text = ws_.got_text();
-    const std::size_t limit = text ? srv_.opt.max_text_bytes : srv_.opt.max_message_bytes;
+    const std::size_t limit = text ? srv_.ctx.opt.max_text_bytes : srv_.ctx.opt.max_message_bytes;
     if (rbuf_.size() > limit) {
-      srv_.too_large.fetch_add(1);
-      srv_.log->info("ws {} {}: {} message over {} bytes, closing", id_, remote_, text ? "text" : "binary", limit);
+      srv_.ctx.too_large.fetch_add(1);
+      srv_.ctx.log->info("ws {} {}: {} message over {} bytes, closing", id_, remote_, text ? "text" : "binary", limit);
       send_error("message_too_large",
                  std::string(text ? "text" : "binary") + " message over " + std::to_string(limit) + " bytes (ws." +
                      (text ? "max_text_bytes" : "max_message_bytes") + ")",
@@ -375,8 +336,8 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
       return;
     }
     if (r.clipped > 0) {
-      srv_.clipped_samples.fetch_add(r.clipped);
-      srv_.count_ingest_error("clipped_samples");
+      srv_.ctx.clipped_samples.fetch_add(r.clipped);
+      srv_.ctx.count_ingest_error("clipped_samples");
       if (!clip_reported_) {
         clip_reported_ = true;
         send_error("clipped_samples",
@@ -385,14 +346,14 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     }
     double buffered = 0;
     try {
-      buffered = srv_.handler.ingest_audio(id_, mono_.data(), mono_.size());
+      buffered = srv_.ctx.handler.ingest_audio(id_, mono_.data(), mono_.size());
     } catch (const std::exception& e) {
-      srv_.log->error("ws {}: ingest_audio threw: {}", id_, e.what());
+      srv_.ctx.log->error("ws {}: ingest_audio threw: {}", id_, e.what());
       send_error("internal", "the daemon failed to take the audio", static_cast<int>(websocket::close_code::internal_error));
       return;
     }
     last_audio_ = Clock::now();
-    if (buffered > srv_.opt.ingest_buffer_s) {
+    if (buffered > srv_.ctx.opt.ingest_buffer_s) {
       paused_ = true;  // TCP backpressure: the next read waits for the pipeline
       arm_poll();
     }
@@ -408,12 +369,12 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     double b = 0;
     if (stream_open_) {
       try {
-        b = srv_.handler.buffered_seconds(id_);
+        b = srv_.ctx.handler.buffered_seconds(id_);
       } catch (const std::exception& e) {
-        srv_.log->error("ws {}: buffered_seconds threw: {}", id_, e.what());
+        srv_.ctx.log->error("ws {}: buffered_seconds threw: {}", id_, e.what());
       }
     }
-    if (b > srv_.opt.ingest_buffer_s) {
+    if (b > srv_.ctx.opt.ingest_buffer_s) {
       arm_poll();
       return;
     }
@@ -423,24 +384,24 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   }
 
   void start_stream(const IngestStart& s) {
-    auto cur = srv_.open_ingest_streams.load();
+    auto cur = srv_.ctx.open_ingest_streams.load();
     do {
-      if (cur >= static_cast<std::int64_t>(srv_.opt.max_ingest)) {
+      if (cur >= static_cast<std::int64_t>(srv_.ctx.opt.max_ingest)) {
         send_error("too_many_streams", std::to_string(cur) + " WebSocket ingest streams are open (ws.max_ingest)");
         return;
       }
-    } while (!srv_.open_ingest_streams.compare_exchange_weak(cur, cur + 1));
+    } while (!srv_.ctx.open_ingest_streams.compare_exchange_weak(cur, cur + 1));
     std::string message, code;
     try {
-      code = srv_.handler.ingest_start(id_, s, message);
+      code = srv_.ctx.handler.ingest_start(id_, s, message);
     } catch (const std::exception& e) {
-      srv_.log->error("ws {}: ingest_start threw: {}", id_, e.what());
+      srv_.ctx.log->error("ws {}: ingest_start threw: {}", id_, e.what());
       code = "internal";
       message = "the daemon could not open the stream";
     }
     if (!code.empty()) {
-      srv_.open_ingest_streams.fetch_sub(1);
-      srv_.log->info("ws {}: start of stream {} refused: {} {}", id_, s.stream_id, code, message);
+      srv_.ctx.open_ingest_streams.fetch_sub(1);
+      srv_.ctx.log->info("ws {}: start of stream {} refused: {} {}", id_, s.stream_id, code, message);
       if (message.empty()) message = "start refused";
       send_error(code, message, code == "internal" ? static_cast<int>(websocket::close_code::internal_error) : 0);
       return;
@@ -453,19 +414,19 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     recv_ids_[s.stream_id] = s.frames;
     if (!had)
       asio::post(*srv_.hub, [impl = &srv_, sid = id_, sidn = s.stream_id] { impl->hub_add_receiver(sid, sidn); });
-    srv_.log->info("ws {} {}: stream {} started ({} Hz, {}, {} ch)", id_, remote_, s.stream_id, s.sample_rate,
+    srv_.ctx.log->info("ws {} {}: stream {} started ({} Hz, {}, {} ch)", id_, remote_, s.stream_id, s.sample_rate,
                    s.format == PcmFormat::s16le ? "s16le" : "f32le", s.channels);
   }
 
   void end_stream(const char* reason) {
     if (!stream_open_) return;
     stream_open_ = false;
-    srv_.open_ingest_streams.fetch_sub(1);
-    srv_.log->info("ws {}: stream {} ended ({})", id_, st_.stream_id, reason);
+    srv_.ctx.open_ingest_streams.fetch_sub(1);
+    srv_.ctx.log->info("ws {}: stream {} ended ({})", id_, st_.stream_id, reason);
     try {
-      srv_.handler.ingest_stop(id_, reason);
+      srv_.ctx.handler.ingest_stop(id_, reason);
     } catch (const std::exception& e) {
-      srv_.log->error("ws {}: ingest_stop threw: {}", id_, e.what());
+      srv_.ctx.log->error("ws {}: ingest_stop threw: {}", id_, e.what());
     }
     no_stream_since_ = Clock::now();
     if (paused_) {
@@ -478,15 +439,15 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   // ---- writing
   void send_error(std::string_view code, std::string_view message, int close_code = 0, bool count = true) {
     if (finished_ || close_queued_) return;
-    if (count && kind_ == Kind::ingest) srv_.count_ingest_error(code);
-    srv_.log->debug("ws {}: error {}: {}", id_, code, message);
+    if (count && kind_ == Kind::ingest) srv_.ctx.count_ingest_error(code);
+    srv_.ctx.log->debug("ws {}: error {}: {}", id_, code, message);
     enqueue(Item{std::make_shared<const std::string>(detail::error_json(code, message, close_code != 0)), false,
                  close_code});
   }
 
   void enqueue(Item it) {
     if (finished_ || close_queued_) return;
-    if (queue_.size() >= srv_.opt.send_queue) {
+    if (queue_.size() >= srv_.ctx.opt.send_queue) {
       const auto f = std::find_if(queue_.begin(), queue_.end(), [](const Item& q) { return q.is_frame; });
       if (f != queue_.end()) {
         queue_.erase(f);
@@ -500,10 +461,10 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
     if (it.is_frame) ++queued_frames_;
     if (it.close_code != 0) {
       close_queued_ = true;
-      force_deadline_ = std::min(force_deadline_, Clock::now() + secs(srv_.opt.handshake_timeout_s));
+      force_deadline_ = std::min(force_deadline_, Clock::now() + secs(srv_.ctx.opt.handshake_timeout_s));
     }
     queue_.push_back(std::move(it));
-    if (queue_.size() > 4 * srv_.opt.send_queue + 64) {  // only errors/hellos piling up on a stalled peer
+    if (queue_.size() > 4 * srv_.ctx.opt.send_queue + 64) {  // only errors/hellos piling up on a stalled peer
       force_close("send queue overflow");
       return;
     }
@@ -511,8 +472,8 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   }
 
   void note_drop() {
-    srv_.frames_dropped.fetch_add(1);
-    if (drops_++ == 0) srv_.log->info("ws {} {}: client too slow, dropping its oldest frames", id_, remote_);
+    srv_.ctx.frames_dropped.fetch_add(1);
+    if (drops_++ == 0) srv_.ctx.log->info("ws {} {}: client too slow, dropping its oldest frames", id_, remote_);
   }
 
   void do_write() {
@@ -560,7 +521,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
 
   void force_close(const std::string& why) {
     if (finished_) return;
-    srv_.log->info("ws {} {}: dropped: {}", id_, remote_, why);
+    srv_.ctx.log->info("ws {} {}: dropped: {}", id_, remote_, why);
     finish(why);
     beast::error_code ec;
     beast::get_lowest_layer(ws_).socket().shutdown(tcp::socket::shutdown_both, ec);
@@ -570,9 +531,9 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   // The connection is over (idempotent): the open stream ends, the hub forgets us.
   void finish(const std::string& why) {
     if (finished_) return;
-    if (stream_open_) end_stream(srv_.stopping ? "shutdown" : "disconnect");
+    if (stream_open_) end_stream(srv_.ctx.stopping ? "shutdown" : "disconnect");
     finished_ = true;
-    srv_.log->debug("ws {}: finished: {}", id_, why);
+    srv_.ctx.log->debug("ws {}: finished: {}", id_, why);
     queue_.clear();
     tick_timer_.cancel();
     poll_timer_.cancel();
@@ -607,6 +568,7 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   bool clip_reported_ = false;
   IngestStart st_;
   std::unordered_map<std::string, bool> recv_ids_;  // own stream ids still expecting hello/frames/end → frames wanted
+  ClientSlot slot_;  // released after the destructor's ingest_stop
 };
 
 // ---------------------------------------------------------------- HTTP session
@@ -616,7 +578,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   HttpSession(HttpServer::Impl& srv, tcp::socket&& socket) : srv_(srv), stream_(std::move(socket)) {
     beast::error_code ec;
     const auto ep = stream_.socket().remote_endpoint(ec);
-    remote_ = ec ? std::string("?") : endpoint_string(ep);
+    remote_ = ec ? std::string("?") : detail::endpoint_string(ep);
   }
 
   void run() {
@@ -630,7 +592,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     parser_.emplace();
     parser_->header_limit(16 * 1024);
     parser_->body_limit(16 * 1024);
-    stream_.expires_after(secs(srv_.opt.handshake_timeout_s));
+    stream_.expires_after(secs(srv_.ctx.opt.handshake_timeout_s));
     http::async_read(stream_, buffer_, *parser_, beast::bind_front_handler(&HttpSession::on_read, shared_from_this()));
   }
 
@@ -669,7 +631,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   }
 
   bool authorized(const http::request<http::string_body>& req, const detail::Target& t) const {
-    const auto& token = srv_.opt.token;
+    const auto& token = srv_.ctx.opt.token;
     if (token.empty()) return true;
     if (const auto a = req.find(http::field::authorization); a != req.end()) {
       const auto b = detail::bearer_token(std::string_view(a->value().data(), a->value().size()));
@@ -680,16 +642,16 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   }
 
   bool resolve_static(const std::string& path, fs::path& out) const {
-    if (srv_.web_root.empty()) return false;
+    if (srv_.ctx.web_root.empty()) return false;
     std::string rel;
     if (!detail::static_relative_path(path, rel)) return false;
     std::error_code ec;
-    const fs::path full = srv_.web_root / fs::path(rel);
+    const fs::path full = srv_.ctx.web_root / fs::path(rel);
     if (!fs::is_regular_file(full, ec) || ec) return false;
     const fs::path canon = fs::canonical(full, ec);
     if (ec) return false;
-    const auto [root_end, _] = std::mismatch(srv_.web_root.begin(), srv_.web_root.end(), canon.begin(), canon.end());
-    if (root_end != srv_.web_root.end()) return false;  // a symlink out of the root
+    const auto [root_end, _] = std::mismatch(srv_.ctx.web_root.begin(), srv_.ctx.web_root.end(), canon.begin(), canon.end());
+    if (root_end != srv_.ctx.web_root.end()) return false;  // a symlink out of the root
     out = canon;
     return true;
   }
@@ -698,7 +660,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     detail::Target t;
     const std::string_view raw(req.target().data(), req.target().size());
     if (!detail::parse_target(raw, t)) {
-      srv_.log->debug("http {}: malformed target", remote_);
+      srv_.ctx.log->debug("http {}: malformed target", remote_);
       return write(error(http::status::bad_request, req, "bad_request", "malformed request target"));
     }
     enum class Route { healthz, metrics, frames, ingest, file, none } route = Route::none;
@@ -707,12 +669,12 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     else if (t.path == "/metrics") route = Route::metrics;
     else if (t.path == "/v1/frames") route = Route::frames;
     else if (t.path == "/v1/ingest") route = Route::ingest;
-    else if (t.path == "/v1/audio" && !srv_.opt.audio_file.empty()) {
+    else if (t.path == "/v1/audio" && !srv_.ctx.opt.audio_file.empty()) {
       route = Route::file;  // the file source's audio, for the viewer's audio-visual sync
-      file = srv_.opt.audio_file;
+      file = srv_.ctx.opt.audio_file;
     } else if (resolve_static(t.path, file)) route = Route::file;
     // Log the path only: the query may carry the token.
-    srv_.log->debug("http {}: {} {}", remote_, std::string(req.method_string()), t.path);
+    srv_.ctx.log->debug("http {}: {} {}", remote_, std::string(req.method_string()), t.path);
     if (route == Route::none) return write(error(http::status::not_found, req, "not_found"));
     if (req.method() != http::verb::get) {
       auto res = error(http::status::method_not_allowed, req, "method_not_allowed");
@@ -724,9 +686,9 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
         int status = 200;
         std::string body;
         try {
-          body = srv_.handler.healthz(status);
+          body = srv_.ctx.handler.healthz(status);
         } catch (const std::exception& e) {
-          srv_.log->error("healthz threw: {}", e.what());
+          srv_.ctx.log->error("healthz threw: {}", e.what());
           return write(error(http::status::internal_server_error, req, "internal"));
         }
         if (status < 200 || status > 599) status = 500;
@@ -737,13 +699,13 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
         if (!authorized(req, t)) return unauthorized(req, false);
         std::string body;
         try {
-          body = srv_.handler.metrics_text();
+          body = srv_.ctx.handler.metrics_text();
         } catch (const std::exception& e) {
-          srv_.log->error("metrics_text threw: {}", e.what());
+          srv_.ctx.log->error("metrics_text threw: {}", e.what());
           return write(error(http::status::internal_server_error, req, "internal"));
         }
         return write(make(http::status::ok, req.keep_alive(), "text/plain; version=0.0.4; charset=utf-8",
-                          detail::merge_metrics(std::move(body), srv_.families()), req.version()));
+                          detail::merge_metrics(std::move(body), srv_.ctx.families()), req.version()));
       }
       case Route::frames:
       case Route::ingest: return upgrade(std::move(req), t, route == Route::ingest);
@@ -753,8 +715,8 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   }
 
   void unauthorized(const http::request<http::string_body>& req, bool ws) {
-    if (ws) srv_.refused[kUnauthorized].fetch_add(1);
-    srv_.log->info("http {}: {}: missing or wrong token", remote_, ws ? "WebSocket refused" : "/metrics refused");
+    if (ws) srv_.ctx.refused[detail::kUnauthorized].fetch_add(1);
+    srv_.ctx.log->info("http {}: {}: missing or wrong token", remote_, ws ? "WebSocket refused" : "/metrics refused");
     auto res = error(http::status::unauthorized, req, "unauthorized", {}, !ws);
     res->set(http::field::www_authenticate, "Bearer");
     write(std::move(res));
@@ -764,9 +726,9 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     if (!authorized(req, t)) return unauthorized(req, true);
     if (const auto o = req.find(http::field::origin); o != req.end()) {
       const std::string_view origin(o->value().data(), o->value().size());
-      if (!detail::origin_allowed(origin, srv_.opt.allowed_origins)) {
-        srv_.refused[kForbiddenOrigin].fetch_add(1);
-        srv_.log->info("http {}: WebSocket refused: Origin {} not allowed", remote_, std::string(origin.substr(0, 100)));
+      if (!detail::origin_allowed(origin, srv_.ctx.opt.allowed_origins)) {
+        srv_.ctx.refused[detail::kForbiddenOrigin].fetch_add(1);
+        srv_.ctx.log->info("http {}: WebSocket refused: Origin {} not allowed", remote_, std::string(origin.substr(0, 100)));
         return write(error(http::status::forbidden, req, "forbidden_origin",
                            "Origin not allowed (localhost or ws.allowed_origins)", false));
       }
@@ -785,23 +747,24 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
         target = *s;
       }
     }
-    if (srv_.stopping) {
-      srv_.refused[kShuttingDown].fetch_add(1);
+    if (srv_.ctx.stopping) {
+      srv_.ctx.refused[detail::kShuttingDown].fetch_add(1);
       auto res = error(http::status::service_unavailable, req, "shutdown", "the daemon is stopping", false);
       res->set(http::field::retry_after, "5");
       return write(std::move(res));
     }
-    if (!srv_.reserve(ingest)) {
-      srv_.refused[kTooManyClients].fetch_add(1);
-      srv_.log->info("http {}: WebSocket refused: limit reached (ws.max_clients {}, ws.max_ingest {})", remote_,
-                     srv_.opt.max_clients, srv_.opt.max_ingest);
+    auto slot = srv_.ctx.reserve(ingest);
+    if (!slot) {
+      srv_.ctx.refused[detail::kTooManyClients].fetch_add(1);
+      srv_.ctx.log->info("http {}: WebSocket refused: limit reached (ws.max_clients {}, ws.max_ingest {})", remote_,
+                     srv_.ctx.opt.max_clients, srv_.ctx.opt.max_ingest);
       auto res = error(http::status::service_unavailable, req, "too_many_clients",
                        ingest ? "too many clients or ingest connections" : "too many clients", false);
       res->set(http::field::retry_after, "5");
       return write(std::move(res));
     }
     stream_.expires_never();
-    auto s = std::make_shared<WsSession>(srv_, std::move(stream_),
+    auto s = std::make_shared<WsSession>(srv_, std::move(stream_), std::move(*slot),
                                          ingest ? WsSession::Kind::ingest : WsSession::Kind::frames, target, remote_);
     s->run(std::move(req));
   }
@@ -817,7 +780,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       if (!in.read(body.data(), static_cast<std::streamsize>(size))) ec = std::make_error_code(std::errc::io_error);
     }
     if (ec || size > kMaxFile) {
-      srv_.log->warn("http: cannot serve {}: {}", file.string(), ec ? ec.message() : "larger than 32 MiB");
+      srv_.ctx.log->warn("http: cannot serve {}: {}", file.string(), ec ? ec.message() : "larger than 32 MiB");
       return write(error(http::status::not_found, req, "not_found"));
     }
     auto res = make(http::status::ok, req.keep_alive(), detail::content_type_for(file.string()), std::move(body),
@@ -828,7 +791,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   }
 
   void write(std::shared_ptr<Response> res) {
-    stream_.expires_after(secs(srv_.opt.handshake_timeout_s));
+    stream_.expires_after(secs(srv_.ctx.opt.handshake_timeout_s));
     const bool close = res->need_eof();
     http::async_write(stream_, *res, [self = shared_from_this(), res, close](beast::error_code ec, std::size_t) {
       if (ec) return;
@@ -852,15 +815,8 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
 // ---------------------------------------------------------------- Impl
 
 HttpServer::Impl::Impl(HttpServerOptions o, ServerHandler& h, std::shared_ptr<spdlog::logger> l)
-    : opt(std::move(o)), handler(h), log(std::move(l)) {
-  if (const auto e = opt.validate(); !e.empty()) throw std::invalid_argument(e);
-  if (!log) log = std::make_shared<spdlog::logger>("net.http", spdlog::sinks_init_list{});
-  double shortest = std::min({opt.ping_interval_s, opt.dead_after_s, opt.ingest_idle_s, opt.no_stream_close_s,
-                              opt.handshake_timeout_s});
-  if (opt.shutdown_grace_s > 0) shortest = std::min(shortest, opt.shutdown_grace_s);
-  tick = std::clamp(secs(shortest / 4), Clock::duration(std::chrono::milliseconds(5)),
-                    Clock::duration(std::chrono::milliseconds(250)));
-  ioc = std::make_unique<asio::io_context>(static_cast<int>(opt.io_threads));
+    : ctx(std::move(o), h, std::move(l)) {
+  ioc = std::make_unique<asio::io_context>(static_cast<int>(ctx.opt.io_threads));
   hub.emplace(asio::make_strand(*ioc));
 }
 
@@ -875,37 +831,13 @@ HttpServer::Impl::~Impl() {
   ioc.reset();
 }
 
-bool HttpServer::Impl::reserve(bool ingest) {
-  auto c = ws_clients.load();
-  do {
-    if (c >= static_cast<std::int64_t>(opt.max_clients)) return false;
-  } while (!ws_clients.compare_exchange_weak(c, c + 1));
-  if (ingest) {
-    auto i = ws_ingest_clients.load();
-    do {
-      if (i >= static_cast<std::int64_t>(opt.max_ingest)) {
-        release(false);
-        return false;
-      }
-    } while (!ws_ingest_clients.compare_exchange_weak(i, i + 1));
-  }
-  return true;
-}
-
-void HttpServer::Impl::release(bool ingest) {
-  if (ingest) ws_ingest_clients.fetch_sub(1);
-  if (ws_clients.fetch_sub(1) == 1) {
-    std::lock_guard<std::mutex> lk(live_mu);
-    live_cv.notify_all();
-  }
-}
-
 void HttpServer::Impl::start() {
   if (start_called.exchange(true)) throw std::logic_error("HttpServer::start() called twice");
+  const auto& opt = ctx.opt;
   if (!opt.web_root.empty()) {
     std::error_code ec;
-    web_root = fs::canonical(opt.web_root, ec);
-    if (ec || !fs::is_directory(web_root, ec))
+    ctx.web_root = fs::canonical(opt.web_root, ec);
+    if (ec || !fs::is_directory(ctx.web_root, ec))
       throw std::runtime_error("http: web_root " + opt.web_root + ": " + (ec ? ec.message() : "not a directory"));
   }
   beast::error_code ec;
@@ -917,7 +849,7 @@ void HttpServer::Impl::start() {
   const auto fail = [&](const char* what) {
     const std::string m = ec.message();
     acceptor.reset();
-    throw std::runtime_error(std::string("http: cannot ") + what + " " + endpoint_string(ep) + ": " + m);
+    throw std::runtime_error(std::string("http: cannot ") + what + " " + detail::endpoint_string(ep) + ": " + m);
   };
   acceptor->open(ep.protocol(), ec);
   if (ec) fail("open a socket for");
@@ -933,8 +865,8 @@ void HttpServer::Impl::start() {
   do_accept();
   running = true;
   for (unsigned i = 0; i < opt.io_threads; ++i) threads.emplace_back([this] { run_io(); });
-  log->info("listening on http://{} (/v1/frames, /v1/ingest, /healthz, /metrics{}); token {}",
-            endpoint_string(local), web_root.empty() ? "" : ", /", opt.token.empty() ? "off" : "on");
+  ctx.log->info("listening on http://{} (/v1/frames, /v1/ingest, /healthz, /metrics{}); token {}",
+                detail::endpoint_string(local), ctx.web_root.empty() ? "" : ", /", opt.token.empty() ? "off" : "on");
 }
 
 void HttpServer::Impl::run_io() {
@@ -943,20 +875,20 @@ void HttpServer::Impl::run_io() {
       ioc->run();
       return;
     } catch (const std::exception& e) {
-      log->error("I/O thread: unexpected exception: {}", e.what());
+      ctx.log->error("I/O thread: unexpected exception: {}", e.what());
     }
   }
 }
 
 void HttpServer::Impl::do_accept() {
   acceptor->async_accept(asio::make_strand(*ioc), [this](beast::error_code ec, tcp::socket s) {
-    if (stopping) return;
+    if (ctx.stopping) return;
     if (ec) {
       if (ec == asio::error::operation_aborted) return;
-      log->warn("accept: {}", ec.message());
+      ctx.log->warn("accept: {}", ec.message());
       accept_retry->expires_after(std::chrono::milliseconds(100));  // e.g. EMFILE: do not spin
       accept_retry->async_wait([this](beast::error_code e) {
-        if (!e && !stopping) do_accept();
+        if (!e && !ctx.stopping) do_accept();
       });
       return;
     }
@@ -967,49 +899,20 @@ void HttpServer::Impl::do_accept() {
 
 void HttpServer::Impl::stop() {
   if (!running || stopped.exchange(true)) return;
-  stopping = true;
+  ctx.stopping = true;
   asio::post(acceptor->get_executor(), [this] {
     beast::error_code ec;
     acceptor->close(ec);
     accept_retry->cancel();
   });
   asio::post(*hub, [this] { hub_shutdown(); });
-  {
-    std::unique_lock<std::mutex> lk(live_mu);
-    live_cv.wait_for(lk, secs(opt.shutdown_grace_s) + std::chrono::seconds(1), [&] { return ws_clients.load() == 0; });
-  }
-  const auto left = ws_clients.load();
+  ctx.wait_for_no_clients(secs(ctx.opt.shutdown_grace_s) + std::chrono::seconds(1));
+  const auto left = ctx.ws_clients.load();
   work.reset();
   ioc->stop();
   for (auto& t : threads) t.join();
   threads.clear();
-  log->info("stopped{}", left > 0 ? " (" + std::to_string(left) + " WebSocket clients cut)" : std::string());
-}
-
-std::vector<detail::MetricFamily> HttpServer::Impl::families() const {
-  std::vector<detail::MetricFamily> f;
-  f.push_back({"behave_ws_clients", "gauge", "Open WebSocket connections (subscribers and ingest).",
-               {"behave_ws_clients " + std::to_string(ws_clients.load())}});
-  f.push_back({"behave_ws_ingest_clients", "gauge", "Open WebSocket connections on /v1/ingest.",
-               {"behave_ws_ingest_clients " + std::to_string(ws_ingest_clients.load())}});
-  f.push_back({"behave_frames_dropped_total", "counter", "Frames dropped because an output could not keep up.",
-               {"behave_frames_dropped_total{output=\"ws\"} " + std::to_string(frames_dropped.load())}});
-  detail::MetricFamily e{"behave_ingest_errors_total", "counter", "Errors reported to ingest clients, by code.", {}};
-  for (std::size_t i = 0; i < kIngestCodes.size(); ++i)
-    e.samples.push_back(std::string("behave_ingest_errors_total{code=\"") + kIngestCodes[i] + "\"} " +
-                        std::to_string(ingest_errors[i].load()));
-  f.push_back(std::move(e));
-  f.push_back({"behave_ingest_clipped_samples_total", "counter", "WebSocket f32 samples beyond +-1 that were clipped.",
-               {"behave_ingest_clipped_samples_total " + std::to_string(clipped_samples.load())}});
-  f.push_back({"behave_ws_messages_too_large_total", "counter",
-               "WebSocket client messages over ws.max_text_bytes / ws.max_message_bytes.",
-               {"behave_ws_messages_too_large_total " + std::to_string(too_large.load())}});
-  detail::MetricFamily r{"behave_ws_refused_total", "counter", "WebSocket upgrades refused, by reason.", {}};
-  for (std::size_t i = 0; i < kRefusalNames.size(); ++i)
-    r.samples.push_back(std::string("behave_ws_refused_total{reason=\"") + kRefusalNames[i] + "\"} " +
-                        std::to_string(refused[i].load()));
-  f.push_back(std::move(r));
-  return f;
+  ctx.log->info("stopped{}", left > 0 ? " (" + std::to_string(left) + " WebSocket clients cut)" : std::string());
 }
 
 // ---- hub (hub strand only)
@@ -1018,9 +921,9 @@ Msg HttpServer::Impl::hub_hello_msg(const std::string& id) {
   if (const auto it = hs.streams.find(id); it != hs.streams.end()) return Msg{it->second.hello, MsgKind::hello, id};
   std::string h;
   try {
-    h = handler.inactive_hello(id);
+    h = ctx.handler.inactive_hello(id);
   } catch (const std::exception& e) {
-    log->error("inactive_hello({}) threw: {}", id, e.what());
+    ctx.log->error("inactive_hello({}) threw: {}", id, e.what());
   }
   if (h.empty()) return Msg{nullptr, MsgKind::hello, id};
   return Msg{std::make_shared<const std::string>(std::move(h)), MsgKind::hello, id};
@@ -1177,6 +1080,6 @@ void HttpServer::stream_end(const std::string& stream_id, std::string end_json) 
   });
 }
 
-std::string HttpServer::server_metrics_text() const { return detail::merge_metrics({}, impl_->families()); }
+std::string HttpServer::server_metrics_text() const { return detail::merge_metrics({}, impl_->ctx.families()); }
 
 }  // namespace behave::net
