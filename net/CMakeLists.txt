@@ -2,7 +2,8 @@
 # and audio ingest, Greta's ZeroMQ stream, VMC over OSC. Beast stays out of the public headers.
 add_library(behave_net STATIC src/udp_audio.cpp src/http_server.cpp src/http_util.cpp src/udp_frames.cpp src/udp_ingest.cpp
                               src/greta_zmq.cpp src/vmc.cpp src/paced_sender.cpp src/server_context.cpp
-                              src/hub.cpp src/ws_session.cpp src/subscriber_session.cpp src/ingest_session.cpp)
+                              src/hub.cpp src/ws_session.cpp src/subscriber_session.cpp src/ingest_session.cpp
+                              src/http_session.cpp src/listener.cpp)
 add_library(behave::net ALIAS behave_net)
 target_include_directories(behave_net PUBLIC include PRIVATE src)
 target_link_libraries(behave_net PUBLIC behave_defaults behave::core Boost::boost Threads::Threads
