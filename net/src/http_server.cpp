@@ -7,6 +7,7 @@
 //   subscriber_session.hpp  /v1/frames
 //   ingest_session.hpp      /v1/ingest
 //   hub.hpp                 subscribers per stream id, current hellos, `auto`, fan-out
+//   server_context.hpp      what they all share: options, handler, logger, limits, counters
 //
 // Threads and strands. One io_context, run by options.io_threads threads. Every connection's
 // socket lives on its own strand (make_strand at accept), so an HttpSession / WsSession touches its
