@@ -25,3 +25,11 @@ target_include_directories(load_streams PRIVATE ${CMAKE_SOURCE_DIR}/tests/net)
 target_link_libraries(load_streams PRIVATE behave::net behave::features nlohmann_json::nlohmann_json Boost::boost Threads::Threads)
 target_compile_definitions(load_streams PRIVATE
   BEHAVE_SAMPLE_WAV="${CMAKE_SOURCE_DIR}/models/samples/libri_sense_and_sensibility.wav")
+
+# Frame pacing at a WebSocket subscriber, a Greta ZeroMQ subscriber and a VMC receiver of a
+# running behaved (scripts/bench_pacing.sh runs it).
+add_executable(pacing pacing.cpp)
+target_link_libraries(pacing PRIVATE behave_ws_client behave::features nlohmann_json::nlohmann_json PkgConfig::ZMQ Threads::Threads)
+target_include_directories(pacing PRIVATE ${CMAKE_SOURCE_DIR}/tests/net)
+target_compile_definitions(pacing PRIVATE
+  BEHAVE_SAMPLE_WAV="${CMAKE_SOURCE_DIR}/models/samples/libri_sense_and_sensibility.wav")

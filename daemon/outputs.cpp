@@ -2,7 +2,6 @@
 
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
@@ -12,12 +11,6 @@
 namespace behave::daemon {
 
 namespace fs = std::filesystem;
-
-struct Outputs::CsvFiles {
-  std::ofstream openface;
-  std::string greta_path;
-  std::vector<core::BehaviourFrame> frames;  // for the 25 fps Greta file, written at the end
-};
 
 Outputs::Outputs(const config::DaemonConfig& cfg, Pipeline& pipeline, Metrics& metrics, boost::asio::io_context& io)
     : cfg_(cfg), pipeline_(pipeline), metrics_(metrics), io_(io) {}
@@ -103,11 +96,8 @@ void Outputs::start() {
     udp_in_ = std::make_unique<net::UdpIngest>(io_, u, cb, log);
     spdlog::info("udp_in: audio on {} (port {})", u.bind, udp_in_->port());
   }
-  if (!cfg_.csv_out.dir.empty()) {
-    std::error_code ec;
-    fs::create_directories(cfg_.csv_out.dir, ec);
-    if (ec) throw std::runtime_error("csv_out.dir " + cfg_.csv_out.dir + ": " + ec.message());
-  }
+  if (!cfg_.csv_out.dir.empty() && (cfg_.csv_out.openface || cfg_.csv_out.greta25))
+    csv_ = std::make_unique<CsvRecorder>(CsvRecorderOptions{cfg_.csv_out.dir, cfg_.csv_out.openface, cfg_.csv_out.greta25}, metrics_);
   pipeline_.add_sink(this);
 }
 
@@ -150,8 +140,7 @@ void Outputs::stop() {
   if (udp_out_) udp_out_->stop();
   if (zmq_) zmq_->stop();
   if (vmc_) vmc_->stop();
-  std::lock_guard<std::mutex> l(mu_);
-  csv_.clear();
+  if (csv_) csv_->stop();
 }
 
 // ---- ServerHandler ---------------------------------------------------------------------------
@@ -245,33 +234,16 @@ void Outputs::hello(const StreamInfo& s, const std::string& json) {
   {
     std::lock_guard<std::mutex> l(mu_);
     active_.emplace_back(s.id, s.is_ingest);
-    if (!cfg_.csv_out.dir.empty() && (cfg_.csv_out.openface || cfg_.csv_out.greta25)) {
-      auto f = std::make_unique<CsvFiles>();
-      const std::string base = (fs::path(cfg_.csv_out.dir) / (s.id + "-" + std::to_string(s.epoch))).string();
-      if (cfg_.csv_out.openface) {
-        f->openface.open(base + ".openface.csv", std::ios::binary);
-        if (!f->openface) spdlog::warn("csv_out: {}.openface.csv: cannot write", base);
-        f->openface << core::openface_columns() << '\n';
-      }
-      if (cfg_.csv_out.greta25) f->greta_path = base + ".greta25.csv";
-      csv_[s.id] = std::move(f);
-    }
   }
+  if (csv_) csv_->hello(s.id, s.epoch);
   if (server_) server_->stream_hello(s.id, json, s.is_ingest);
   if (udp_out_) udp_out_->hello(s.id, s.epoch, json);
 }
 
-void Outputs::write_csv_row(const StreamInfo& s, const core::BehaviourFrame& f) {
-  std::lock_guard<std::mutex> l(mu_);
-  const auto it = csv_.find(s.id);
-  if (it == csv_.end()) return;
-  if (it->second->openface.is_open()) it->second->openface << core::openface_csv_row(f);
-  if (!it->second->greta_path.empty()) it->second->frames.push_back(f);
-}
-
-void Outputs::frame(const StreamInfo& s, const core::BehaviourFrame& f, const std::shared_ptr<const std::string>& json) {
-  if (server_) server_->stream_frame(s.id, json);
-  if (!cfg_.csv_out.dir.empty()) write_csv_row(s, f);
+void Outputs::frame(const StreamInfo& s, const OutFrame& out) {
+  const core::BehaviourFrame& f = out.frame;
+  if (server_) server_->stream_frame(s.id, out.json);
+  if (csv_) csv_->frame(s.id, s.epoch, f);
   if ((udp_out_ || zmq_ || vmc_) && is_push_target(s.id)) {
     if (udp_out_) udp_out_->frame(s.id, s.epoch, f);
     if (zmq_) zmq_->push(f);
@@ -282,17 +254,17 @@ void Outputs::frame(const StreamInfo& s, const core::BehaviourFrame& f, const st
 void Outputs::end(const StreamInfo& s, const std::string& json) {
   if (server_) server_->stream_end(s.id, json);
   if (udp_out_) udp_out_->end(s.id, s.epoch, json);
+  if (csv_) csv_->end(s.id, s.epoch);
   std::lock_guard<std::mutex> l(mu_);
   std::erase_if(active_, [&](const auto& a) { return a.first == s.id; });
-  const auto it = csv_.find(s.id);
-  if (it != csv_.end()) {
-    if (!it->second->greta_path.empty()) {
-      std::ofstream g(it->second->greta_path, std::ios::binary);
-      core::write_greta_csv(g, it->second->frames);
-      if (!g) spdlog::warn("csv_out: {}: cannot write", it->second->greta_path);
-    }
-    csv_.erase(it);
-  }
+}
+
+void Outputs::computed(const StreamInfo& s, const OutFrame& f) {
+  if (server_) server_->ingest_frame(s.id, f.json);
+}
+
+void Outputs::computed_end(const StreamInfo& s, const std::string& json) {
+  if (server_) server_->ingest_end(s.id, json);
 }
 
 }  // namespace behave::daemon

@@ -20,6 +20,7 @@
 #include "behave/net/udp_frames.hpp"
 #include "behave/net/udp_ingest.hpp"
 #include "behave/net/vmc.hpp"
+#include "csv_recorder.hpp"
 #include "metrics.hpp"
 #include "pipeline.hpp"
 
@@ -49,12 +50,13 @@ class Outputs : public net::ServerHandler, public Sink {
 
   // Sink
   void hello(const StreamInfo& s, const std::string& json) override;
-  void frame(const StreamInfo& s, const core::BehaviourFrame& f, const std::shared_ptr<const std::string>& json) override;
+  void frame(const StreamInfo& s, const OutFrame& f) override;
   void end(const StreamInfo& s, const std::string& json) override;
+  void computed(const StreamInfo& s, const OutFrame& f) override;
+  void computed_end(const StreamInfo& s, const std::string& json) override;
 
  private:
   bool is_push_target(const std::string& id);
-  void write_csv_row(const StreamInfo& s, const core::BehaviourFrame& f);
 
   config::DaemonConfig cfg_;
   Pipeline& pipeline_;
@@ -71,8 +73,7 @@ class Outputs : public net::ServerHandler, public Sink {
   std::map<std::uint64_t, Pipeline::StreamPtr> sessions_;      // WebSocket ingest
   std::map<std::string, Pipeline::StreamPtr> udp_streams_;     // UDP ingest by name
   std::vector<std::pair<std::string, bool>> active_;           // open streams in start order (id, is_ingest)
-  struct CsvFiles;
-  std::map<std::string, std::unique_ptr<CsvFiles>> csv_;        // by stream id
+  std::unique_ptr<CsvRecorder> csv_;
 };
 
 }  // namespace behave::daemon

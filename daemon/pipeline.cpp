@@ -1,8 +1,9 @@
 #include "pipeline.hpp"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
+#include <deque>
+#include <optional>
 
 #include <spdlog/spdlog.h>
 
@@ -11,26 +12,35 @@
 namespace behave::daemon {
 
 namespace {
-using Clock = std::chrono::steady_clock;
 // What the announced latency adds for computing a hop's windows (measured: a window takes
 // 11-15 ms on one core with OpenBLAS, model.md §10).
 constexpr double kComputeMarginS = 0.020;
+using Seconds = std::chrono::duration<double>;
 }  // namespace
 
 struct Pipeline::Stream {
   StreamInfo info;
-  // Shared with the sources (under mu).
+  // Shared with the sources and the release thread (under mu).
   mutable std::mutex mu;
   std::vector<float> input;          // client-rate samples not yet processed
   std::uint64_t samples_in = 0;      // received at the client rate: the stream clock
   bool closing = false;
   std::string reason;
+  std::deque<OutFrame> waiting;      // computed, waiting for their release time
+  std::optional<Clock::time_point> anchor;  // the daemon's time of the stream's audio time 0
+  bool computed_all = false;         // every frame computed (and handed to computed())
+  bool release_now = false;          // shutdown or restart: release what waits without waiting
+  std::uint64_t released = 0, late = 0, dropped = 0;
   std::atomic<bool> busy{false}, ended{false};
   // Worker state (one worker at a time, guarded by busy).
   std::unique_ptr<core::Stream> chain;
-  std::vector<core::BehaviourFrame> pending;  // computed, waiting for their release time
-  std::uint64_t sent = 0, replaced = 0;
+  std::vector<core::BehaviourFrame> fresh;  // pulled from the chain, not yet queued
+  std::uint64_t computed = 0, replaced = 0;
   bool input_finished = false;
+
+  Clock::time_point due(std::uint64_t seq, double latency_s) const {
+    return *anchor + std::chrono::duration_cast<Clock::duration>(Seconds((static_cast<double>(seq) + 0.5) / core::kFps + latency_s));
+  }
 };
 
 Pipeline::Pipeline(const core::BehaviourSource& source, PipelineOptions options, Metrics& metrics)
@@ -48,6 +58,7 @@ void Pipeline::add_sink(Sink* s) { sinks_.push_back(s); }
 void Pipeline::start() {
   running_ = true;
   for (int i = 0; i < std::max(1, opt_.workers); ++i) workers_.emplace_back([this] { worker_loop(); });
+  releaser_ = std::thread([this] { release_loop(); });
 }
 
 void Pipeline::stop() {
@@ -57,8 +68,18 @@ void Pipeline::stop() {
     std::lock_guard<std::mutex> l(mu_);
     open = streams_;
   }
-  for (auto& s : open) close(*s, "shutdown");
-  // Bounded drain: the workers finish every stream (their tails are short).
+  for (auto& s : open) {
+    close(*s, "shutdown");
+    std::lock_guard<std::mutex> l(s->mu);
+    s->release_now = true;
+  }
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    ++release_seq_;
+  }
+  release_cv_.notify_all();
+  // Bounded drain: the workers finish every stream (their tails are short), the release thread
+  // sends what waits at once.
   const auto deadline = Clock::now() + std::chrono::seconds(10);
   for (;;) {
     {
@@ -71,10 +92,13 @@ void Pipeline::stop() {
     std::lock_guard<std::mutex> l(mu_);
     running_ = false;
     ++work_seq_;
+    ++release_seq_;
   }
   cv_.notify_all();
+  release_cv_.notify_all();
   for (auto& w : workers_) w.join();
   workers_.clear();
+  if (releaser_.joinable()) releaser_.join();
 }
 
 std::string Pipeline::hello_json(const StreamInfo& s, bool active) const {
@@ -117,10 +141,40 @@ Pipeline::StreamPtr Pipeline::open(const std::string& id, const std::string& sou
     spdlog::warn("stream {}: {}", id, e.what());
     return nullptr;
   }
+  StreamPtr previous;
   {
     std::lock_guard<std::mutex> l(mu_);
     for (const auto& o : streams_)
-      if (o->info.id == id) {
+      if (o->info.id == id && !o->ended) {
+        std::lock_guard<std::mutex> ol(o->mu);
+        if (!o->computed_all) {
+          error = "stream_busy";
+          return nullptr;
+        }
+        previous = o;
+      }
+  }
+  if (previous) {  // its frames only wait for the clock: release them and end it now
+    {
+      std::lock_guard<std::mutex> l(previous->mu);
+      previous->release_now = true;
+    }
+    {
+      std::lock_guard<std::mutex> l(mu_);
+      ++release_seq_;
+    }
+    release_cv_.notify_all();
+    const auto deadline = Clock::now() + std::chrono::seconds(2);
+    while (!previous->ended && Clock::now() < deadline) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    if (!previous->ended) {
+      error = "stream_busy";
+      return nullptr;
+    }
+  }
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    for (const auto& o : streams_)
+      if (o->info.id == id && !o->ended) {
         error = "stream_busy";
         return nullptr;
       }
@@ -142,6 +196,9 @@ void Pipeline::push(Stream& s, const float* mono, std::size_t n) {
   {
     std::lock_guard<std::mutex> l(s.mu);
     if (s.closing) return;
+    // The daemon's time of audio time 0: now, less the audio this first push carries.
+    if (!s.anchor)
+      s.anchor = Clock::now() - std::chrono::duration_cast<Clock::duration>(Seconds(static_cast<double>(n) / s.info.sample_rate));
     s.input.insert(s.input.end(), mono, mono + n);
     s.samples_in += n;
     // WebSocket ingest waits instead (the server stops reading above ws.ingest_buffer_s).
@@ -171,6 +228,7 @@ void Pipeline::close(Stream& s, const std::string& reason) {
     if (s.closing) return;
     s.closing = true;
     s.reason = reason;
+    if (!s.anchor) s.anchor = Clock::now();
   }
   {
     std::lock_guard<std::mutex> l(mu_);
@@ -209,6 +267,10 @@ void Pipeline::worker_loop() {
     for (auto& sp : snap) {
       bool expected = false;
       if (!sp->busy.compare_exchange_strong(expected, true)) continue;  // another worker has it
+      if (sp->input_finished && sp->chain->done()) {  // computed: it only waits for its release time
+        sp->busy = false;
+        continue;
+      }
       mine.push_back(sp.get());
       try {
         process(*sp, windows, xbatch);
@@ -228,20 +290,14 @@ void Pipeline::worker_loop() {
       for (std::size_t b = 0; b < nb; ++b) idx[b] = windows[b0 + b].second;
       const auto t0 = Clock::now();
       source_.run_windows(xbatch.data() + b0 * per_x, static_cast<int>(nb), ybatch.data(), idx.data());
-      const double dt = std::chrono::duration<double>(Clock::now() - t0).count();
+      const double dt = Seconds(Clock::now() - t0).count();
       metrics_.observe("behave_inference_seconds", dt, "One batched inference call");
       metrics_.add("behave_windows_total", "", static_cast<double>(nb), "Windows run through the generator");
       metrics_.set("behave_last_batch_size", "", static_cast<double>(nb), "Windows in the last inference call");
-      for (std::size_t b = 0; b < nb; ++b) {
-        Stream& s = *windows[b0 + b].first;
-        s.chain->accept(windows[b0 + b].second, ybatch.data() + b * per_y);
-        collect(s);
-      }
+      for (std::size_t b = 0; b < nb; ++b) windows[b0 + b].first->chain->accept(windows[b0 + b].second, ybatch.data() + b * per_y);
     }
     for (Stream* s : mine) {
-      const bool done = s->input_finished && s->chain->done();
-      release(*s, done);
-      if (done) emit_end(*s);
+      collect(*s);
       s->busy = false;
     }
   }
@@ -262,38 +318,113 @@ void Pipeline::process(Stream& s, std::vector<std::pair<Stream*, std::uint64_t>>
   }
   std::uint64_t j = 0;
   while (s.chain->next_window(xbatch, j)) windows.emplace_back(&s, j);
-  collect(s);
 }
 
-// The frames the stream's chain has finished, queued for their release time.
+// The frames the stream's chain has finished: serialised once, handed to the ingest client at
+// once, queued for their release time.
 void Pipeline::collect(Stream& s) {
-  s.chain->pull(s.pending);
+  s.fresh.clear();
+  s.chain->pull(s.fresh);
   if (s.chain->frames_replaced() != s.replaced) {  // protocols.md §1.3: replaced, logged once, counted
     if (s.replaced == 0) spdlog::warn("stream {}: non-finite source output replaced by the previous frame", s.info.id);
     metrics_.add("behave_nonfinite_frames_total", "", static_cast<double>(s.chain->frames_replaced() - s.replaced),
                  "Source frames replaced because not finite");
     s.replaced = s.chain->frames_replaced();
   }
-}
-
-void Pipeline::release(Stream& s, bool all) {
-  std::uint64_t samples;
+  const bool all = s.input_finished && s.chain->done();
+  if (s.fresh.empty() && !all) return;
+  std::vector<OutFrame> out;
+  out.reserve(s.fresh.size());
+  for (const auto& f : s.fresh) out.push_back({f, std::make_shared<const std::string>(core::frame_json(f))});
+  s.computed += out.size();
+  if (s.info.is_ingest) {
+    for (const auto& f : out)
+      for (Sink* k : sinks_) k->computed(s.info, f);
+    if (all) {
+      core::EndInfo e;
+      e.stream = s.info.id;
+      e.epoch = s.info.epoch;
+      e.frames = s.computed;
+      {
+        std::lock_guard<std::mutex> l(s.mu);
+        e.duration_s = static_cast<double>(s.samples_in) / s.info.sample_rate;
+        e.reason = s.reason;
+      }
+      const std::string json = core::end_json(e);
+      for (Sink* k : sinks_) k->computed_end(s.info, json);
+    }
+  }
   {
     std::lock_guard<std::mutex> l(s.mu);
-    samples = s.samples_in;
+    const auto now = Clock::now();
+    std::uint64_t late = 0;
+    for (auto& f : out) {
+      // Computed after its release time (model.md §10): sent at once, counted. The stream's clock
+      // stays, so that the latency announced to the frontends holds.
+      if (!s.release_now && s.due(f.frame.seq, latency_s_) < now) ++late;
+      s.waiting.push_back(std::move(f));
+    }
+    if (late) {
+      s.late += late;
+      metrics_.add("behave_frames_late_total", "source=\"" + s.info.source + "\"", static_cast<double>(late),
+                   "Frames computed after their release time (sent at once)");
+    }
+    while (s.waiting.size() > opt_.max_waiting_frames) {
+      s.waiting.pop_front();
+      ++s.dropped;
+      metrics_.add("behave_frames_dropped_total", "output=\"release\"", 1, "Frames dropped");
+    }
+    if (all) s.computed_all = true;
   }
-  const double clock = static_cast<double>(samples) / s.info.sample_rate;
-  std::size_t k = 0;
-  for (; k < s.pending.size(); ++k) {
-    const core::BehaviourFrame& f = s.pending[k];
-    if (!all && f.time_s() + latency_s_ > clock) break;
-    auto json = std::make_shared<const std::string>(core::frame_json(f));
-    for (Sink* sk : sinks_) sk->frame(s.info, f, json);
-    ++s.sent;
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    ++release_seq_;
   }
-  if (k > 0) {
-    s.pending.erase(s.pending.begin(), s.pending.begin() + static_cast<std::ptrdiff_t>(k));
-    metrics_.add("behave_frames_total", "source=\"" + s.info.source + "\"", static_cast<double>(k), "Frames sent");
+  release_cv_.notify_all();
+}
+
+void Pipeline::release_loop() {
+  std::uint64_t seen = 0;
+  std::vector<std::pair<Stream*, OutFrame>> due;
+  std::vector<Stream*> finished;
+  for (;;) {
+    std::vector<StreamPtr> snap;
+    {
+      std::lock_guard<std::mutex> l(mu_);
+      if (!running_) return;
+      seen = release_seq_;
+      snap = streams_;
+    }
+    const auto now = Clock::now();
+    auto next = now + std::chrono::milliseconds(200);
+    due.clear();
+    finished.clear();
+    for (auto& sp : snap) {
+      Stream& s = *sp;
+      if (s.ended) continue;
+      std::lock_guard<std::mutex> l(s.mu);
+      while (!s.waiting.empty()) {
+        const auto t = s.due(s.waiting.front().frame.seq, latency_s_);
+        if (!s.release_now && t > now) {
+          next = std::min(next, t);
+          break;
+        }
+        due.emplace_back(&s, std::move(s.waiting.front()));
+        s.waiting.pop_front();
+      }
+      if (s.waiting.empty() && s.computed_all) finished.push_back(&s);
+    }
+    for (std::size_t i = 0; i < due.size();) {
+      Stream* s = due[i].first;
+      std::size_t n = 0;
+      for (; i < due.size() && due[i].first == s; ++i, ++n)
+        for (Sink* k : sinks_) k->frame(s->info, due[i].second);
+      s->released += n;
+      metrics_.add("behave_frames_total", "source=\"" + s->info.source + "\"", static_cast<double>(n), "Frames sent");
+    }
+    for (Stream* s : finished) emit_end(*s);
+    std::unique_lock<std::mutex> l(mu_);
+    release_cv_.wait_until(l, next, [&] { return release_seq_ != seen || !running_; });
   }
 }
 
@@ -302,15 +433,19 @@ void Pipeline::emit_end(Stream& s) {
   core::EndInfo e;
   e.stream = s.info.id;
   e.epoch = s.info.epoch;
-  e.frames = s.sent;
+  e.frames = s.released;
+  std::uint64_t late = 0, dropped = 0;
   {
     std::lock_guard<std::mutex> l(s.mu);
     e.duration_s = static_cast<double>(s.samples_in) / s.info.sample_rate;
     e.reason = s.reason;
+    late = s.late;
+    dropped = s.dropped;
   }
   const std::string json = core::end_json(e);
   for (Sink* k : sinks_) k->end(s.info, json);
-  spdlog::info("stream {} epoch {} ended ({}): {} frames, {:.2f} s", s.info.id, s.info.epoch, e.reason, e.frames, e.duration_s);
+  spdlog::info("stream {} epoch {} ended ({}): {} frames, {:.2f} s, {} late, {} dropped", s.info.id, s.info.epoch, e.reason,
+               e.frames, e.duration_s, late, dropped);
   s.ended = true;
   std::lock_guard<std::mutex> l(mu_);
   std::erase_if(streams_, [&](const StreamPtr& p) { return p.get() == &s; });

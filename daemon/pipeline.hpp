@@ -1,16 +1,25 @@
 // The daemon's scheduling of its streams (design.md "Threads"): each stream's whole chain is a
 // core::Stream (resampling, features, windows, stitching, causal smoothing and blink: the code
 // `behave generate` and `behave rules` run); the pipeline adds what only a live daemon has:
-// worker threads, the windows of every stream due at the same moment batched into one call of the
-// behaviour source, and the release clock, which hands frame t to the sinks when the stream clock
-// reaches t + D (D = the announced latency).
+//   - worker threads, and the windows of every stream due at the same moment batched into one
+//     call of the behaviour source;
+//   - the release clock: one thread that hands frame k of a stream to the sinks at
+//     A + (k + 0.5)/30 s + D on the daemon's steady clock, A being the wall time of the stream's
+//     audio time 0 (fixed when its first audio arrives) and D the announced latency, so frames
+//     leave at an even 30 fps per stream, whether the audio arrives in real time, in bursts or
+//     faster than real time. A frame computed after its time is sent at once, counted late, and
+//     the stream's clock moves back by that much (so the next ones are even again).
+// Each frame is serialised once, when it is computed, for every sink. Ingest streams' frames also
+// go to Sink::computed() as soon as they are computed (the client that sends the audio asked for
+// them), followed by Sink::computed_end().
 //
-// Threads: sources call push() from their own threads (it only copies under the stream's lock);
-// `workers` threads do all the computing; sinks are called from the workers and must not block
-// (the network sinks post to their own I/O threads).
+// Threads: sources call open/push/close from their own threads (push only copies under the
+// stream's lock); `workers` threads do all the computing; one release thread calls the sinks'
+// hello/frame/end, the workers call computed/computed_end; sinks must only enqueue.
 #pragma once
 
 #include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <cstdint>
 #include <list>
@@ -36,21 +45,35 @@ struct StreamInfo {
   bool is_ingest = false;
 };
 
+// A computed frame and its JSON (protocols.md §2.2), serialised once for every sink.
+struct OutFrame {
+  core::BehaviourFrame frame;
+  std::shared_ptr<const std::string> json;
+};
+
 class Sink {
  public:
   virtual ~Sink() = default;
   virtual void hello(const StreamInfo& s, const std::string& json) = 0;
-  virtual void frame(const StreamInfo& s, const core::BehaviourFrame& f, const std::shared_ptr<const std::string>& json) = 0;
+  // At the frame's release time.
+  virtual void frame(const StreamInfo& s, const OutFrame& f) = 0;
+  // After the stream's last frame was released; `json` counts the frames released.
   virtual void end(const StreamInfo& s, const std::string& json) = 0;
+  // Ingest streams: each frame as soon as it is computed, then the `end` that counts them.
+  virtual void computed(const StreamInfo&, const OutFrame&) {}
+  virtual void computed_end(const StreamInfo&, const std::string&) {}
 };
 
 struct PipelineOptions {
-  core::StreamOptions stream;         // each stream's post-processing (smoothing.*)
+  core::StreamOptions stream;  // each stream's post-processing (smoothing.*)
   int workers = 1;
   int batch_max = 16;
   // Audio a stream may hold unprocessed; beyond it push() drops the oldest (mic, UDP) — the
   // WebSocket ingest waits instead (buffered_seconds()).
   double max_buffer_s = 10;
+  // Computed frames a stream may hold for their release time (audio ingested faster than real
+  // time runs ahead of the clock); beyond it the oldest are dropped and counted. 60 s.
+  std::size_t max_waiting_frames = 60 * core::kFps;
   std::string daemon = "behaved/0.1.0";
 };
 
@@ -58,6 +81,7 @@ class Pipeline {
  public:
   struct Stream;
   using StreamPtr = std::shared_ptr<Stream>;
+  using Clock = std::chrono::steady_clock;
 
   // The source (a bundle or the rules teacher) must outlive the pipeline.
   Pipeline(const core::BehaviourSource& source, PipelineOptions options, Metrics& metrics);
@@ -67,11 +91,14 @@ class Pipeline {
 
   void add_sink(Sink* s);  // before start()
   void start();
-  // Closes every stream ("shutdown"), emits their remaining frames and `end`, joins the workers.
+  // Closes every stream ("shutdown"), releases their remaining frames at once with their `end`,
+  // joins the threads. Bounded (10 s).
   void stop();
 
-  // Opens a stream; nullptr with error = "stream_busy" if the id is open. Its hello goes to the
-  // sinks before open() returns. The epoch counts restarts of the same id.
+  // Opens a stream; nullptr with error = "stream_busy" while the id's stream still takes audio
+  // or computes (a stream whose frames are all computed and only wait for their release time is
+  // released at once and ended instead: a restart never waits for the clock). Its hello goes to
+  // the sinks before open() returns. The epoch counts restarts of the same id.
   StreamPtr open(const std::string& id, const std::string& source, std::uint32_t sample_rate, bool is_ingest,
                  std::string& error);
   // Mono samples at the stream's rate (finite; the sources validate). Never blocks.
@@ -95,9 +122,9 @@ class Pipeline {
 
  private:
   void worker_loop();
+  void release_loop();
   void process(Stream& s, std::vector<std::pair<Stream*, std::uint64_t>>& windows, std::vector<float>& xbatch);
   void collect(Stream& s);
-  void release(Stream& s, bool all);
   void emit_end(Stream& s);
   std::uint64_t next_epoch(const std::string& id);  // under mu_
 
@@ -108,8 +135,8 @@ class Pipeline {
   double latency_s_ = 0;
   std::string latency_breakdown_;
 
-  mutable std::mutex mu_;  // streams_, epochs_
-  std::condition_variable cv_;
+  mutable std::mutex mu_;  // streams_, epochs_, work_seq_
+  std::condition_variable cv_, release_cv_;
   std::vector<StreamPtr> streams_;
   // The last epoch of each stream id, for the ids most recently opened: at most
   // kRememberedIds; an id forgotten longer ago than that starts again at epoch 1.
@@ -117,8 +144,10 @@ class Pipeline {
   std::list<std::pair<std::string, std::uint64_t>> epoch_lru_;  // most recent first
   std::unordered_map<std::string, std::list<std::pair<std::string, std::uint64_t>>::iterator> epochs_;
   std::vector<std::thread> workers_;
+  std::thread releaser_;
   std::atomic<bool> running_{false};
-  std::uint64_t work_seq_ = 0;  // bumped on every push/close (under mu_)
+  std::uint64_t work_seq_ = 0;     // bumped on every push/close (under mu_)
+  std::uint64_t release_seq_ = 0;  // bumped when frames are queued for release (under mu_)
 };
 
 }  // namespace behave::daemon

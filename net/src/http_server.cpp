@@ -162,6 +162,16 @@ void HttpServer::stream_end(const std::string& stream_id, std::string end_json) 
   impl_->hub->end(stream_id, std::move(end_json));
 }
 
+void HttpServer::ingest_frame(const std::string& stream_id, std::shared_ptr<const std::string> frame_json) {
+  if (impl_->stopped || !frame_json) return;
+  impl_->hub->to_receivers(stream_id, std::move(frame_json), detail::MsgKind::frame);
+}
+
+void HttpServer::ingest_end(const std::string& stream_id, std::string end_json) {
+  if (impl_->stopped) return;
+  impl_->hub->to_receivers(stream_id, std::make_shared<const std::string>(std::move(end_json)), detail::MsgKind::end);
+}
+
 std::string HttpServer::server_metrics_text() const { return detail::merge_metrics({}, impl_->ctx.families()); }
 
 }  // namespace behave::net

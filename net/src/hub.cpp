@@ -48,6 +48,12 @@ void Hub::end(const std::string& id, std::string end_json) {
   asio::post(strand_, [this, id, p = std::move(p)]() mutable { do_end(id, std::move(p)); });
 }
 
+void Hub::to_receivers(const std::string& id, std::shared_ptr<const std::string> text, MsgKind kind) {
+  asio::post(strand_, [this, id, m = Msg{std::move(text), kind, id}] {
+    if (const auto r = recv_.find(id); r != recv_.end()) send_all(r->second, m);
+  });
+}
+
 void Hub::shutdown() {
   asio::post(strand_, [this] { do_shutdown(); });
 }
@@ -161,14 +167,12 @@ void Hub::do_hello(const std::string& id, std::shared_ptr<const std::string> hel
 void Hub::do_frame(const std::string& id, const std::shared_ptr<const std::string>& frame) {
   const Msg m{frame, MsgKind::frame, id};
   if (const auto s = subs_.find(id); s != subs_.end()) send_all(s->second, m);
-  if (const auto r = recv_.find(id); r != recv_.end()) send_all(r->second, m);
   if (auto_target_ == id) send_all(auto_subs_, m);
 }
 
 void Hub::do_end(const std::string& id, std::shared_ptr<const std::string> end) {
   const Msg m{std::move(end), MsgKind::end, id};
   if (const auto s = subs_.find(id); s != subs_.end()) send_all(s->second, m);
-  if (const auto r = recv_.find(id); r != recv_.end()) send_all(r->second, m);
   if (auto_target_ == id) send_all(auto_subs_, m);
   streams_.erase(id);
   ingest_order_.erase(std::remove(ingest_order_.begin(), ingest_order_.end(), id), ingest_order_.end());

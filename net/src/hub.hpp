@@ -40,15 +40,19 @@ class Hub {
   // the streams it adds with add_receiver. After shutdown() a joining session is shut down.
   void join(std::weak_ptr<WsSession> w, std::uint64_t sid, std::optional<std::string> subscribe);
   void leave(std::uint64_t sid);
-  // An ingest session receives hello, frames and end of its stream `id` (the current hello at
-  // once, if the daemon already published it), until remove_receiver.
+  // An ingest session receives hello, and the frames and end published with to_receivers, of its
+  // stream `id` (the current hello at once, if the daemon already published it), until
+  // remove_receiver.
   void add_receiver(std::uint64_t sid, std::string id);
   void remove_receiver(std::uint64_t sid, std::string id);
 
-  // Publishing (HttpServer::stream_hello, stream_frame, stream_end).
+  // Publishing (HttpServer::stream_hello, stream_frame, stream_end): hellos to subscribers and
+  // receivers; frames and end to the subscribers.
   void hello(const std::string& id, std::string hello_json, bool ingest);
   void frame(const std::string& id, std::shared_ptr<const std::string> frame_json);
   void end(const std::string& id, std::string end_json);
+  // To the receivers of `id` only (HttpServer::ingest_frame, ingest_end).
+  void to_receivers(const std::string& id, std::shared_ptr<const std::string> text, MsgKind kind);
   // stop(): every joined session (and every session joining later) gets shutdown().
   void shutdown();
 

@@ -204,11 +204,23 @@ TEST(DaemonE2E, AudioIngestedOverWebSocketComesBackAsFramesThenEnd) {
   EXPECT_EQ(frames, 90u);
   EXPECT_EQ(back.back()["frames"].get<std::size_t>(), 90u);
   EXPECT_EQ(back.back()["reason"], "stop");
-  // The subscriber of that id saw the same stream.
-  const auto seen = read_until(sub, 10, [](const json& m) { return m["type"] == "end"; });
-  std::size_t sub_frames = 0;
-  for (const auto& m : seen) sub_frames += m["type"] == "frame";
-  EXPECT_EQ(sub_frames, 90u);
+  // The subscriber of that id saw the same frames, released at 30 fps on the daemon's clock
+  // although the audio came faster than real time (the ingest client got them as computed): 90
+  // frames span at least 89/30 s (a loaded machine can only make the span longer).
+  std::vector<json> sub_frames;
+  std::vector<double> arrival;
+  const auto t0 = std::chrono::steady_clock::now();
+  for (const auto& m : read_until(sub, 10, [&](const json& m) {
+         if (m["type"] == "frame") arrival.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+         return m["type"] == "end";
+       }))
+    if (m["type"] == "frame") sub_frames.push_back(m);
+  ASSERT_EQ(sub_frames.size(), 90u);
+  for (std::size_t k = 0, i = 0; k < back.size(); ++k)
+    if (back[k]["type"] == "frame") {
+      EXPECT_EQ(back[k], sub_frames[i++]);
+    }
+  EXPECT_GE(arrival.back() - arrival.front(), 89.0 / 30.0 - 0.05) << "frames were not paced";
   d.signal(SIGINT);
   EXPECT_EQ(d.wait(), 0) << d.log();
 }

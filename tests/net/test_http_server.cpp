@@ -651,21 +651,28 @@ TEST(HttpServerIngest, StartAckAudioAsFloatsStop) {
     EXPECT_FLOAT_EQ(a[1], 16384.0f / 32767.0f / 2);
     EXPECT_FLOAT_EQ(a[2], -32768.0f / 32767.0f);  // q/32767, as features/audio.cpp
   }
-  // Frames of its own stream come back on the same socket.
-  f.server->stream_frame("tts", std::make_shared<const std::string>(frame(0)));
-  f.server->stream_frame("mic", std::make_shared<const std::string>(frame(77)));
-  f.server->stream_frame("tts", std::make_shared<const std::string>(frame(1)));
+  // Frames of its own stream come back on the same socket (ingest_frame: as soon as computed);
+  // the subscribers' copies (stream_frame, at their release time) and other streams do not.
+  f.server->ingest_frame("tts", std::make_shared<const std::string>(frame(0)));
+  f.server->stream_frame("tts", std::make_shared<const std::string>(frame(98)));
+  f.server->ingest_frame("mic", std::make_shared<const std::string>(frame(77)));
+  f.server->stream_frame("mic", std::make_shared<const std::string>(frame(78)));
+  f.server->ingest_frame("tts", std::make_shared<const std::string>(frame(1)));
   EXPECT_EQ(parse(c.read())["seq"], 0);
   EXPECT_EQ(parse(c.read())["seq"], 1);
 
   ASSERT_TRUE(c.send_text(R"({"type":"stop"})"));
   ASSERT_TRUE(f.handler.wait([&] { return f.handler.stops.size() == 1; }));
   EXPECT_EQ(f.handler.stop_reasons()[0], "stop");
-  // The flush arrives after stop: still delivered, then end.
-  f.server->stream_frame("tts", std::make_shared<const std::string>(frame(2)));
-  f.server->stream_end("tts", end_msg("tts", 1));
+  // The flush arrives after stop: still delivered, then end (the subscribers' end is not the
+  // client's).
+  f.server->ingest_frame("tts", std::make_shared<const std::string>(frame(2)));
+  f.server->stream_end("tts", end_msg("tts", 1, "idle"));
+  f.server->ingest_end("tts", end_msg("tts", 1));
   EXPECT_EQ(parse(c.read())["seq"], 2);
-  EXPECT_EQ(parse(c.read())["type"], "end");
+  const json end = parse(c.read());
+  EXPECT_EQ(end["type"], "end");
+  EXPECT_EQ(end["reason"], "stop");
 
   // A second stream on the same socket: f32, mono, default id ws-<n>.
   ASSERT_TRUE(c.send_text(R"({"type":"start","sample_rate":16000,"format":"f32le"})"));
@@ -679,8 +686,8 @@ TEST(HttpServerIngest, StartAckAudioAsFloatsStop) {
     std::lock_guard<std::mutex> lk(f.handler.mu);
     EXPECT_EQ(f.handler.audio[1], (std::vector<float>{0.5f, -0.25f, 1.0f}));
   }
-  f.server->stream_frame("tts", std::make_shared<const std::string>(frame(50)));  // old id: not any more
-  f.server->stream_frame(id, std::make_shared<const std::string>(frame(3)));
+  f.server->ingest_frame("tts", std::make_shared<const std::string>(frame(50)));  // old id: not any more
+  f.server->ingest_frame(id, std::make_shared<const std::string>(frame(3)));
   EXPECT_EQ(parse(c.read())["seq"], 3);
   c.close();
   ASSERT_TRUE(f.handler.wait([&] { return f.handler.stops.size() == 2; }));
@@ -693,9 +700,9 @@ TEST(HttpServerIngest, FramesFalseStillGetsHelloAndEnd) {
   ASSERT_TRUE(c.connect(f.port(), "/v1/ingest"));
   ASSERT_TRUE(c.send_text(R"({"type":"start","sample_rate":16000,"format":"s16le","stream":"quiet","frames":false})"));
   EXPECT_EQ(parse(c.read())["type"], "hello");
-  f.server->stream_frame("quiet", std::make_shared<const std::string>(frame(0)));
+  f.server->ingest_frame("quiet", std::make_shared<const std::string>(frame(0)));
   ASSERT_TRUE(c.send_text(R"({"type":"stop"})"));
-  f.server->stream_end("quiet", end_msg("quiet", 1));
+  f.server->ingest_end("quiet", end_msg("quiet", 1));
   EXPECT_EQ(parse(c.read())["type"], "end");
 }
 
@@ -752,7 +759,7 @@ TEST(HttpServerIngest, EveryErrorOfTheTable) {
   EXPECT_EQ(f.handler.audio_count(), 0u);  // discarded
   ASSERT_TRUE(c.send_text(R"({"type":"stop"})"));
   ASSERT_TRUE(f.handler.wait([&] { return f.handler.stops.size() == 1; }));
-  f.server->stream_end("s", end_msg("s", 1));
+  f.server->ingest_end("s", end_msg("s", 1));
   EXPECT_EQ(parse(c.read())["type"], "end");
 
   // f32: non-finite discarded, clipping reported once per stream.

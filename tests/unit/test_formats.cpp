@@ -410,6 +410,38 @@ TEST(Formats, GretaCsvInterpolatesAcrossSeqGap) {
   }
 }
 
+// The recorder's incremental form: every row is written as soon as the frame after its time has
+// arrived (never later), rows never precede their frames, and the file is write_greta_csv's.
+TEST(Formats, GretaCsvWriterEmitsEachRowAsSoonAsItsFramesArrive) {
+  std::vector<BehaviourFrame> frames;
+  for (std::uint64_t k = 0; k < 90; ++k) {
+    auto v = neutral_values();
+    v[8] = 0.01f * static_cast<float>(k);
+    v[19] = static_cast<float>(k % 5);
+    frames.push_back({k, v});
+  }
+  GretaCsvWriter w;
+  std::string out = greta_csv_columns() + "\n";
+  for (const auto& f : frames) {
+    const std::size_t before = out.size();
+    w.push(f, out);
+    // The rows just written lie before this frame's centre and after the previous frame's.
+    for (const auto& line : split_lines(out.substr(before))) {
+      const double t = std::stod(split_fields(line)[0]);
+      EXPECT_LT(t, f.time_s() + 1e-9) << "frame " << f.seq;
+      if (f.seq > 0) {
+        EXPECT_GE(t, (static_cast<double>(f.seq) - 0.5) / 30.0 - 0.0005) << "frame " << f.seq << " row " << t;
+      }
+    }
+  }
+  w.finish(out);
+  std::ostringstream batch;
+  write_greta_csv(batch, frames);
+  EXPECT_EQ(out, batch.str());
+  EXPECT_EQ(split_lines(out).size(), 76u);  // header + 75 rows for 3 s
+  EXPECT_THROW(w.push(frames[10], out), std::invalid_argument);  // seq must increase
+}
+
 TEST(Formats, OpenFaceCsv) {
   std::vector<BehaviourFrame> frames;
   for (std::uint64_t k = 0; k < 40; ++k) frames.push_back({k, neutral_values()});

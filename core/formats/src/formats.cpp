@@ -293,35 +293,52 @@ const std::string& greta_csv_columns() {
   return s;
 }
 
-void write_greta_csv(std::ostream& os, const std::vector<BehaviourFrame>& frames) {
-  check_increasing(frames);
-  std::vector<std::array<double, kNumOutputs>> c;
-  c.reserve(frames.size());
-  for (const auto& f : frames) c.push_back(canonical_values(f.v, f.seq));
-
-  std::string out = greta_csv_columns() + '\n';
-  if (!frames.empty()) {
-    // Times in units of 1/300 s: input centre P_k = 5(2k+1), output centre Q_j = 6(2j+1).
-    auto P = [&](std::size_t i) { return 5 * (2 * frames[i].seq + 1); };
-    auto Q = [](std::uint64_t j) { return 6 * (2 * j + 1); };
-    const std::uint64_t first = P(0), last = P(frames.size() - 1);
-    std::uint64_t j = first / 12;  // Q(j − 1) < first, so start here
-    while (Q(j) < first) ++j;
-    std::size_t a = 0;
-    for (; Q(j) <= last; ++j) {
-      const std::uint64_t q = Q(j);
-      while (a + 1 < frames.size() && P(a + 1) <= q) ++a;
-      std::array<double, kNumOutputs> r = c[a];
-      if (P(a) != q) {  // strictly between a and a + 1
-        const double w = static_cast<double>(q - P(a)) / static_cast<double>(P(a + 1) - P(a));
-        for (std::size_t i = 0; i < kNumOutputs; ++i) r[i] = c[a][i] + w * (c[a + 1][i] - c[a][i]);
+// Times in units of 1/300 s: input centre P(k) = 5(2k+1), output centre Q(j) = 6(2j+1). Row j
+// lies in [P(first), P(last)]; it is frame a's values if Q(j) = P(a), else interpolated between
+// the frames a, b with P(a) < Q(j) < P(b).
+void GretaCsvWriter::push(const BehaviourFrame& f, std::string& out) {
+  if (have_ && f.seq <= seq_)
+    throw std::invalid_argument("formats: frame seq must be strictly increasing (frame " + std::to_string(f.seq) +
+                                " after " + std::to_string(seq_) + ")");
+  const auto c = canonical_values(f.v, f.seq);
+  auto P = [](std::uint64_t k) { return 5 * (2 * k + 1); };
+  auto Q = [](std::uint64_t j) { return 6 * (2 * j + 1); };
+  if (!have_) {
+    next_row_ = P(f.seq) / 12;  // Q(next_row_ − 1) < P(seq): start here
+    while (Q(next_row_) < P(f.seq)) ++next_row_;
+  } else {
+    for (; Q(next_row_) < P(f.seq); ++next_row_) {
+      const std::uint64_t q = Q(next_row_);
+      std::array<double, kNumOutputs> r = last_;
+      if (P(seq_) != q) {  // strictly between the last frame and this one
+        const double w = static_cast<double>(q - P(seq_)) / static_cast<double>(P(f.seq) - P(seq_));
+        for (std::size_t i = 0; i < kNumOutputs; ++i) r[i] = last_[i] + w * (c[i] - last_[i]);
         finish_canonical(r);
       }
-      out += ms_str((2 * j + 1) * 20);  // (2j+1)/50 s
+      out += ms_str((2 * next_row_ + 1) * 20);  // (2j+1)/50 s
       append_openface_body(out, r);
       out += '\n';
     }
   }
+  have_ = true;
+  seq_ = f.seq;
+  last_ = c;
+}
+
+void GretaCsvWriter::finish(std::string& out) {
+  if (!have_ || 6 * (2 * next_row_ + 1) != 5 * (2 * seq_ + 1)) return;
+  out += ms_str((2 * next_row_ + 1) * 20);
+  append_openface_body(out, last_);
+  out += '\n';
+  ++next_row_;
+}
+
+void write_greta_csv(std::ostream& os, const std::vector<BehaviourFrame>& frames) {
+  check_increasing(frames);
+  std::string out = greta_csv_columns() + '\n';
+  GretaCsvWriter w;
+  for (const auto& f : frames) w.push(f, out);
+  w.finish(out);
   os << out;
 }
 

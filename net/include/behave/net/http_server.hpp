@@ -136,10 +136,15 @@ class HttpServer {
   // which `auto` subscribers follow (the most recently started active one, else "mic"); a hello
   // with the same stream.epoch as the current one is a re-announcement and does not reorder.
   void stream_hello(const std::string& stream_id, std::string hello_json, bool is_ingest);
+  // A frame for the stream's subscribers (/v1/frames), at its release time.
   void stream_frame(const std::string& stream_id, std::shared_ptr<const std::string> frame_json);
   // The stream ended: `end` goes to its subscribers; later subscribers of the id get
   // inactive_hello(id); `auto` subscribers then switch to the next target and get its hello.
   void stream_end(const std::string& stream_id, std::string end_json);
+  // The same for the /v1/ingest session that sends the stream's audio: its frames as soon as they
+  // are computed, then its `end` (the stream's subscribers are not affected).
+  void ingest_frame(const std::string& stream_id, std::shared_ptr<const std::string> frame_json);
+  void ingest_end(const std::string& stream_id, std::string end_json);
 
   // The server's own metric families (see above) as Prometheus text.
   std::string server_metrics_text() const;

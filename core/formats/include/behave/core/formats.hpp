@@ -99,6 +99,23 @@ const std::string& greta_csv_columns();
 // floor((5·(2N−1)/6 − 1)/2) + 1 rows, e.g. 90 frames (3 s) → 75 rows, 0.020 … 2.980.
 void write_greta_csv(std::ostream& os, const std::vector<BehaviourFrame>& frames);
 
+// The same file written as the frames arrive, for recorders of live streams: each row comes out
+// as soon as the two frames that enclose its time are known, so memory stays bounded. The header,
+// then the pushes' and finish()'s rows, equal write_greta_csv of all the frames, byte for byte.
+class GretaCsvWriter {
+ public:
+  // Appends the rows that frame f completes. seq strictly increasing, values finite
+  // (std::invalid_argument otherwise; nothing is appended then).
+  void push(const BehaviourFrame& f, std::string& out);
+  // After the last frame: the row at its own centre time, if there is one.
+  void finish(std::string& out);
+
+ private:
+  bool have_ = false;
+  std::uint64_t seq_ = 0, next_row_ = 0;  // the last frame, the next 25 fps row
+  std::array<double, kNumOutputs> last_{};
+};
+
 // ---- §5 OpenFace 2.x CSV ----
 
 // Header = openface_columns(); one row per frame: frame = seq + 1, timestamp = (seq + 0.5)/30
