@@ -1,5 +1,7 @@
 # Two link units: the metrics need no LibTorch, the FGD encoder does.
-add_library(behave_metrics STATIC src/metrics.cpp)
+add_library(behave_metrics STATIC
+  src/metrics/statistics.cpp src/metrics/kde_pca.cpp src/metrics/frechet.cpp src/metrics/dynamics.cpp
+  src/metrics/beats.cpp src/metrics/agreement.cpp src/metrics/events.cpp src/metrics/diversity.cpp)
 add_library(behave::metrics ALIAS behave_metrics)
 target_include_directories(behave_metrics PUBLIC include)
 target_link_libraries(behave_metrics PUBLIC behave_defaults behave::behaviour PRIVATE behave::common)
