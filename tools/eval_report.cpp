@@ -4,7 +4,10 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <sstream>
+#include <string>
+#include <vector>
 
 #include "behave/core/channels.hpp"
 #include "svg_plot.hpp"
@@ -14,6 +17,8 @@ namespace behave::tools {
 namespace {
 
 namespace fs = std::filesystem;
+using core::evaluation::CurveSet;
+using core::evaluation::PlotData;
 using nlohmann::json;
 
 const char* const kPalette[] = {"#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf"};
@@ -253,8 +258,9 @@ std::string channels_csv(const json& report) {
 
 }  // namespace
 
-bool write_report(const std::string& dir, const json& report, const std::map<std::string, PlotData>& plots,
-                  const std::vector<CurveSet>& curves, const std::string& curve_file, std::string& error) {
+bool write_report(const std::string& dir, const core::evaluation::Result& result, std::string& error) {
+  const json& report = result.report;
+  const std::map<std::string, PlotData>& plots = result.plots;
   std::error_code ec;
   fs::create_directories(dir, ec);
   if (ec) {
@@ -263,7 +269,7 @@ bool write_report(const std::string& dir, const json& report, const std::map<std
   }
   const fs::path d(dir);
   const auto pca_p = pca_panels(report, plots);
-  const std::string pca = svg_plot(pca_p, 760, 360), cur = curves_svg(curves, curve_file), vel = velocity_svg(report, plots),
+  const std::string pca = svg_plot(pca_p, 760, 360), cur = curves_svg(result.curves, report["inputs"]["names"][0].get<std::string>()), vel = velocity_svg(report, plots),
                     chn = channels_svg(report, plots), bl = blinks_svg(report, plots);
   if (!write_file(d / "report.json", report.dump(2) + "\n", error) || !write_file(d / "channels.csv", channels_csv(report), error) ||
       !write_file(d / "pca.svg", pca, error) || !write_file(d / "curves.svg", cur, error) ||
