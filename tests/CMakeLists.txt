@@ -51,6 +51,13 @@ behave_test(test_core_nn
   LIBS behave::infer_torch behave::eval behave::common
   LABELS "unit")
 
+# The evaluation protocol called directly (LibTorch is linked through the FGD encoder; no
+# translation unit here includes it).
+behave_test(test_evaluation
+  SOURCES unit/test_evaluation.cpp
+  LIBS behave::eval behave::common
+  LABELS "unit")
+
 behave_test(test_training
   SOURCES unit/test_training.cpp
   LIBS behave::train behave::infer_torch
