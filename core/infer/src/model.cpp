@@ -332,18 +332,6 @@ void Model::run(const float* x, int batch, int frames, float* out, const Inferen
   for (int b = 0; b < batch; ++b) denormalise_outputs(out + std::size_t(b) * 28 * frames, frames);
 }
 
-const std::vector<std::string>& stochastic_names() {
-  static const std::vector<std::string> names{"none", "dropout", "noise"};
-  return names;
-}
-
-Stochastic stochastic_from_name(const std::string& name) {
-  const auto& n = stochastic_names();
-  for (std::size_t i = 0; i < n.size(); ++i)
-    if (n[i] == name) return static_cast<Stochastic>(i);
-  throw std::invalid_argument("stochastic \"" + name + "\": must be none, dropout or noise");
-}
-
 ModelSource::ModelSource(const Model& model, const WindowOptions& window, const InferenceOptions& inference)
     : WindowedSource(model.window_frames(), window, model.normaliser()), model_(model), inference_(inference) {
   if (inference_.stochastic == Stochastic::noise && model.manifest().architecture.kind != ModelKind::cgan)

@@ -50,6 +50,18 @@ void BehaviourSource::run_windows(const float*, int, float*, const std::uint64_t
   throw std::logic_error("BehaviourSource::run_windows: " + name() + " has no windows");
 }
 
+const std::vector<std::string>& stochastic_names() {
+  static const std::vector<std::string> names{"none", "dropout", "noise"};
+  return names;
+}
+
+Stochastic stochastic_from_name(const std::string& name) {
+  const auto& n = stochastic_names();
+  for (std::size_t i = 0; i < n.size(); ++i)
+    if (n[i] == name) return static_cast<Stochastic>(i);
+  throw std::invalid_argument("stochastic \"" + name + "\": must be none, dropout or noise");
+}
+
 const std::vector<std::string>& weights_names() {
   static const std::vector<std::string> names{"uniform", "hann"};
   return names;

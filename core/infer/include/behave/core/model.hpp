@@ -15,18 +15,6 @@
 
 namespace behave::core {
 
-// model.md §7 item 4: deterministic eval mode, or diversity on request.
-enum class Stochastic { none, dropout, noise };
-
-// The modes' names in the configuration and on the command line: "none", "dropout", "noise".
-const std::vector<std::string>& stochastic_names();
-Stochastic stochastic_from_name(const std::string& name);  // throws std::invalid_argument
-
-struct InferenceOptions {
-  Stochastic stochastic = Stochastic::none;
-  std::uint64_t seed = 0;  // with stochastic modes, the RNG is reseeded with (seed, window index)
-};
-
 class Model {
  public:
   // Loads and validates the bundle directory (model.md §8): the manifest, the weights file

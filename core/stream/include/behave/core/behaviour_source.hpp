@@ -96,7 +96,19 @@ struct WindowOptions {
   int hop_frames = 9;        // 9 = 300 ms
   int lookahead_frames = 0;  // L: 0 … T − hop (111 at the defaults)
   enum class Weights { uniform, hann } weights = Weights::uniform;
+  bool operator==(const WindowOptions&) const = default;
 };
+
+// How each window is run (model.md §7 item 4): deterministic eval mode, or diversity on request.
+enum class Stochastic { none, dropout, noise };
+struct InferenceOptions {
+  Stochastic stochastic = Stochastic::none;
+  std::uint64_t seed = 0;  // with stochastic modes, the RNG is reseeded with (seed, window index)
+  bool operator==(const InferenceOptions&) const = default;
+};
+// The modes' names in the configuration and on the command line: "none", "dropout", "noise".
+const std::vector<std::string>& stochastic_names();
+Stochastic stochastic_from_name(const std::string& name);  // throws std::invalid_argument
 
 // Throws std::invalid_argument naming the option and its range for options that a window of T
 // frames cannot take.
