@@ -20,7 +20,7 @@ struct CsvRecorder::Files {
   bool failed = false;
 };
 
-CsvRecorder::CsvRecorder(CsvRecorderOptions options, Metrics& metrics) : opt_(std::move(options)), metrics_(metrics) {
+CsvRecorder::CsvRecorder(config::CsvOutConfig options, Metrics& metrics) : opt_(std::move(options)), metrics_(metrics) {
   std::error_code ec;
   fs::create_directories(opt_.dir, ec);
   if (ec) throw std::runtime_error("csv_out.dir " + opt_.dir + ": " + ec.message());
@@ -34,7 +34,7 @@ void CsvRecorder::push(Event e) {
     std::lock_guard<std::mutex> l(mu_);
     if (quit_) return;
     if (e.kind == Event::Kind::frame) {
-      if (queued_frames_ >= opt_.queue_frames) {  // the disk fell behind: drop the oldest frame
+      if (queued_frames_ >= kQueueFrames) {  // the disk fell behind: drop the oldest frame
         for (auto it = queue_.begin(); it != queue_.end(); ++it)
           if (it->kind == Event::Kind::frame) {
             queue_.erase(it);

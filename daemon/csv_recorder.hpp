@@ -1,7 +1,7 @@
 // The CSV recorder (protocols.md §4.2, §5): per stream epoch, <dir>/<stream>-<epoch>.openface.csv
 // (OpenFace 2.x, 30 fps) and/or <dir>/<stream>-<epoch>.greta25.csv (Greta's 25 fps CSV), written
 // row by row as frames are released, on the recorder's own thread: the pipeline only enqueues.
-// Memory is bounded: the queue holds at most `queue_frames` frames (the oldest is dropped and
+// Memory is bounded: the queue holds at most kQueueFrames frames (the oldest is dropped and
 // counted when the disk falls behind), and the Greta file is written incrementally
 // (core::GretaCsvWriter), never held whole.
 // Thread safety: hello/frame/end may be called from any thread; stop() from the owner.
@@ -18,20 +18,17 @@
 #include <thread>
 
 #include "behave/core/behaviour.hpp"
+#include "behave/config/daemon_config.hpp"
 #include "metrics.hpp"
 
 namespace behave::daemon {
 
-struct CsvRecorderOptions {
-  std::string dir;        // created if missing (std::runtime_error naming csv_out.dir if it cannot be)
-  bool openface = false;
-  bool greta25 = false;
-  std::size_t queue_frames = 3000;  // 100 s of one stream at 30 fps
-};
-
 class CsvRecorder {
  public:
-  CsvRecorder(CsvRecorderOptions options, Metrics& metrics);
+  // csv_out: dir (created if missing; std::runtime_error naming csv_out.dir if it cannot be),
+  // openface, greta25.
+  CsvRecorder(config::CsvOutConfig options, Metrics& metrics);
+  static constexpr std::size_t kQueueFrames = 3000;  // 100 s of one stream at 30 fps
   ~CsvRecorder();  // stop()
   CsvRecorder(const CsvRecorder&) = delete;
   CsvRecorder& operator=(const CsvRecorder&) = delete;
@@ -54,7 +51,7 @@ class CsvRecorder {
   void handle(const Event& e);
   void push(Event e);
 
-  CsvRecorderOptions opt_;
+  config::CsvOutConfig opt_;
   Metrics& metrics_;
   std::mutex mu_;
   std::condition_variable cv_;

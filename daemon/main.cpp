@@ -68,62 +68,11 @@ void setup_logging(const config::LogConfig& c) {
   spdlog::set_default_logger(log);
 }
 
-core::WindowOptions window_of(const config::DaemonConfig& c) {
-  core::WindowOptions w;
-  w.hop_frames = c.inference.hop_frames;
-  w.lookahead_frames = c.inference.lookahead_frames();
-  w.weights = c.inference.weights == config::StitchWeights::hann ? core::WindowOptions::Weights::hann
-                                                                 : core::WindowOptions::Weights::uniform;
-  return w;
-}
-
-core::InferenceOptions inference_of(const config::DaemonConfig& c) {
-  core::InferenceOptions i;
-  i.seed = c.inference.seed;
-  i.stochastic = c.inference.stochastic == config::StochasticMode::dropout ? core::Stochastic::dropout
-                 : c.inference.stochastic == config::StochasticMode::noise ? core::Stochastic::noise
-                                                                           : core::Stochastic::none;
-  return i;
-}
-
-core::CausalFilterSpec filter_of(const config::FilterConfig& f) {
-  core::CausalFilterSpec s;
-  s.kind = f.filter == config::FilterKind::one_euro    ? core::CausalFilterSpec::Kind::one_euro
-           : f.filter == config::FilterKind::butter2   ? core::CausalFilterSpec::Kind::butter2
-           : f.filter == config::FilterKind::sg_causal ? core::CausalFilterSpec::Kind::sg_causal
-                                                       : core::CausalFilterSpec::Kind::none;
-  s.cutoff_hz = f.cutoff_hz;
-  s.min_cutoff_hz = f.min_cutoff_hz;
-  s.beta = f.beta;
-  s.d_cutoff_hz = f.d_cutoff_hz;
-  s.window = f.window;
-  s.order = f.order;
-  s.delay_frames = f.delay_frames;
-  return s;
-}
-
 daemon::PipelineOptions pipeline_options(const config::DaemonConfig& c) {
   daemon::PipelineOptions o;
-  core::CausalSmoothing& sm = o.stream.smoothing;
-  if (c.smoothing.mode == config::SmoothingMode::causal) {
-    sm.head = filter_of(c.smoothing.head);
-    sm.gaze = filter_of(c.smoothing.gaze);
-    sm.eyebrows = filter_of(c.smoothing.eyebrows);
-    sm.mouth = filter_of(c.smoothing.mouth);
-    sm.face = filter_of(c.smoothing.face);
-  } else {  // "none": no filter; the blink rule still applies if enabled
-    sm.head = sm.gaze = sm.eyebrows = sm.mouth = sm.face = core::CausalFilterSpec{};
-  }
-  core::BlinkRule& b = sm.blink;
-  b.enabled = c.smoothing.blink.enabled;
-  b.mode = c.smoothing.blink.threshold_mode == config::BlinkThresholdMode::absolute ? core::BlinkRule::Mode::absolute
-                                                                                     : core::BlinkRule::Mode::midrange;
-  b.threshold = c.smoothing.blink.threshold;
-  b.refractory_frames = c.smoothing.blink.refractory_frames;
-  b.peak = static_cast<float>(c.smoothing.blink.peak);
-  b.shoulder = static_cast<float>(c.smoothing.blink.shoulder);
-  o.workers = c.inference.workers;
-  o.batch_max = c.inference.batch_max;
+  o.stream.smoothing = c.smoothing;
+  o.workers = c.scheduling.workers;
+  o.batch_max = c.scheduling.batch_max;
   o.daemon = std::string("behaved/") + kVersion;
   return o;
 }
@@ -167,6 +116,9 @@ int main(int argc, char** argv) {
   bool print_default = false, list_devices = false;
   app.add_option("-c,--config", config_path, "Configuration file (JSON); without it every key has its default");
   app.add_flag("--print-default-config", print_default, "Print the configuration with every key at its default, and exit");
+  bool print_reference = false;
+  app.add_flag("--print-config-reference", print_reference,
+               "Print the reference of every configuration key (Markdown: docs/configuration.md), and exit");
   app.add_option("--check-config", check_path, "Validate a configuration file, print what would listen where, and exit");
   app.add_flag("--list-devices", list_devices, "List the audio input devices, and exit");
   app.set_version_flag("-V,--version", std::string("behaved ") + kVersion + " (git " + kGitRevision + ")");
@@ -178,6 +130,10 @@ int main(int argc, char** argv) {
 
   if (print_default) {
     std::fputs(config::default_config_text().c_str(), stdout);
+    return 0;
+  }
+  if (print_reference) {
+    std::fputs(config::configuration_reference().c_str(), stdout);
     return 0;
   }
   if (list_devices) {
@@ -208,6 +164,8 @@ int main(int argc, char** argv) {
   install_signal_handlers();
   const auto started = Clock::now();
 
+  // inference.torch_threads: LibTorch's (and OpenBLAS's) threads, before any network runs.
+  core::set_inference_threads(cfg.scheduling.torch_threads);
   // The behaviour source: the bundle loaded, validated and warmed up before anything listens, or
   // the rules teacher.
   std::unique_ptr<core::Model> model;
@@ -215,14 +173,14 @@ int main(int argc, char** argv) {
   try {
     if (cfg.uses_rules()) {
       core::RulesOptions r;
-      r.seed = cfg.inference.seed ? cfg.inference.seed : 1;
+      r.seed = cfg.inference.seed ? cfg.inference.seed : 1;  // inference.seed: 0 means the teacher's default
       source = std::make_unique<core::RulesSource>(r);
       spdlog::info("model: the rule-based visual-prosody teacher");
     } else {
       std::vector<std::string> warnings;
       model = std::make_unique<core::Model>(core::Model::load(cfg.model, &warnings));
       for (const auto& w : warnings) spdlog::warn("model: {}", w);
-      source = std::make_unique<core::ModelSource>(*model, window_of(cfg), inference_of(cfg));
+      source = std::make_unique<core::ModelSource>(*model, cfg.windows, cfg.inference);
       // Warm-up: one window through the network (first calls allocate and pack weights).
       const int T = model->window_frames();
       std::vector<float> x(static_cast<std::size_t>(T) * core::kNumInputs, 0.5f), y(static_cast<std::size_t>(T) * core::kNumOutputs);
@@ -244,12 +202,15 @@ int main(int argc, char** argv) {
     return 1;
   }
   spdlog::info("latency: announced {:.3f} s = {}", pipeline->latency_s(), pipeline->latency_breakdown());
+  spdlog::info("inference: {} worker(s), LibTorch {} thread(s), batches of up to {} windows", cfg.scheduling.workers,
+               core::inference_threads(), cfg.scheduling.batch_max);
 
   // Outputs.
   boost::asio::io_context io;
   auto work = boost::asio::make_work_guard(io);
   std::thread io_thread([&] { io.run(); });
   daemon::Outputs outputs(cfg, *pipeline, metrics, io);
+  outputs.set_health_details({{"workers", cfg.scheduling.workers}, {"torch_threads", core::inference_threads()}});
   std::unique_ptr<net::HttpServer> server;
   try {
     outputs.start();
@@ -286,10 +247,7 @@ int main(int argc, char** argv) {
     };
     switch (cfg.source.mode) {
       case config::SourceMode::mic:
-        mic = std::make_unique<daemon::MicSource>(*pipeline, daemon::MicOptions{cfg.source.mic.device, cfg.source.mic.sample_rate,
-                                                                               cfg.source.mic.reopen_backoff_s,
-                                                                               cfg.source.mic.reopen_backoff_max_s},
-                                                  metrics);
+        mic = std::make_unique<daemon::MicSource>(*pipeline, cfg.source.mic, metrics);
         mic->start();
         break;
       case config::SourceMode::file: use_file(cfg.source.file.path, cfg.source.file.loop, cfg.source.file.paced); break;
@@ -297,10 +255,7 @@ int main(int argc, char** argv) {
         if (!cfg.source.file.path.empty()) {
           use_file(cfg.source.file.path, cfg.source.file.loop, cfg.source.file.paced);
         } else if (cfg.source.mic.enabled && daemon::microphone_available()) {
-          mic = std::make_unique<daemon::MicSource>(*pipeline, daemon::MicOptions{cfg.source.mic.device, cfg.source.mic.sample_rate,
-                                                                                 cfg.source.mic.reopen_backoff_s,
-                                                                                 cfg.source.mic.reopen_backoff_max_s},
-                                                    metrics);
+          mic = std::make_unique<daemon::MicSource>(*pipeline, cfg.source.mic, metrics);
           mic->start();
         } else if (!cfg.source.fallback_file.empty()) {
           spdlog::info("no microphone: playing the sample speech instead");

@@ -20,51 +20,26 @@ Outputs::~Outputs() { stop(); }
 void Outputs::start() {
   auto log = spdlog::default_logger();
   if (cfg_.udp_out.enabled) {
-    net::UdpFrameSinkConfig u;
-    u.targets = cfg_.udp_out.targets;
-    udp_out_ = std::make_unique<net::UdpFrameSink>(io_, u, log);
-    spdlog::info("udp_out: frames to {} target(s)", u.targets.size());
+    udp_out_ = std::make_unique<net::UdpFrameSink>(io_, cfg_.udp_out, log);
+    spdlog::info("udp_out: frames to {} target(s)", cfg_.udp_out.targets.size());
   }
-  if (cfg_.greta.zmq.enabled) {
-    net::GretaZmqConfig z;
-    z.endpoint = cfg_.greta.zmq.endpoint;
-    z.header_interval_s = cfg_.greta.zmq.header_interval_s;
-    z.au_c = cfg_.greta.zmq.au_c == config::AuCMode::threshold ? net::GretaAuC::threshold : net::GretaAuC::ones;
-    z.invert_gaze_y = cfg_.greta.zmq.invert_gaze_y;
+  if (cfg_.greta_zmq.enabled) {
     try {
-      zmq_ = std::make_unique<net::GretaZmqPublisher>(z, log);
-      spdlog::info("greta.zmq: PUB on {}", z.endpoint);
+      zmq_ = std::make_unique<net::GretaZmqPublisher>(cfg_.greta_zmq, log);
+      spdlog::info("greta.zmq: PUB on {}", zmq_->endpoint());
     } catch (const std::exception& e) {
       throw std::runtime_error(std::string("greta.zmq: ") + e.what());
     }
   }
+  if (cfg_.greta_asap.enabled) {
+    asap_ = std::make_unique<net::GretaAsapClient>(cfg_.greta_asap, log);
+    spdlog::info("greta.asap: lines to {}", cfg_.greta_asap.connect);
+  }
   if (cfg_.vmc.enabled) {
-    net::VmcConfig v;
-    v.target = cfg_.vmc.target;
-    v.bundle = cfg_.vmc.bundle;
-    v.max_datagram = static_cast<std::size_t>(cfg_.vmc.max_datagram);
-    v.eyes = cfg_.vmc.eyes == config::VmcEyes::both          ? net::VmcEyes::both
-             : cfg_.vmc.eyes == config::VmcEyes::blendshapes ? net::VmcEyes::blendshapes
-                                                             : net::VmcEyes::bones;
-    v.blendshape_set = cfg_.vmc.blendshape_set == config::BlendshapeSet::vrm0 ? net::VmcBlendshapeSet::vrm0
-                                                                             : net::VmcBlendshapeSet::arkit;
-    for (const auto& [au, targets] : cfg_.vmc.au_map)
-      for (const auto& t : targets) v.au_map.push_back({au.substr(0, 4), t.shape, t.gain});
-    for (int k = 0; k < 3; ++k) {
-      v.head_pos[k] = static_cast<float>(cfg_.vmc.bone_pos.head[k]);
-      v.left_eye_pos[k] = static_cast<float>(cfg_.vmc.bone_pos.left_eye[k]);
-      v.right_eye_pos[k] = static_cast<float>(cfg_.vmc.bone_pos.right_eye[k]);
-    }
-    vmc_ = std::make_unique<net::VmcSink>(v, log);
-    spdlog::info("vmc: OSC to {}", v.target);
+    vmc_ = std::make_unique<net::VmcSink>(cfg_.vmc, log);
+    spdlog::info("vmc: OSC to {}", cfg_.vmc.target);
   }
   if (cfg_.udp_in.enabled) {
-    net::UdpIngestConfig u;
-    u.bind = cfg_.udp_in.bind;
-    u.jitter_ms = cfg_.udp_in.jitter_ms;
-    u.max_gap_s = cfg_.udp_in.max_gap_s;
-    u.idle_s = cfg_.udp_in.idle_s;
-    u.max_streams = static_cast<std::size_t>(cfg_.udp_in.max_streams);
     net::UdpIngestCallbacks cb;
     cb.on_start = [this](const std::string& name, std::uint64_t, std::uint32_t rate) {
       std::string err;
@@ -93,39 +68,23 @@ void Outputs::start() {
       }
       pipeline_.close(*s, reason);
     };
-    udp_in_ = std::make_unique<net::UdpIngest>(io_, u, cb, log);
-    spdlog::info("udp_in: audio on {} (port {})", u.bind, udp_in_->port());
+    udp_in_ = std::make_unique<net::UdpIngest>(io_, cfg_.udp_in, cb, log);
+    spdlog::info("udp_in: audio on {} (port {})", cfg_.udp_in.bind, udp_in_->port());
   }
   if (!cfg_.csv_out.dir.empty() && (cfg_.csv_out.openface || cfg_.csv_out.greta25))
-    csv_ = std::make_unique<CsvRecorder>(CsvRecorderOptions{cfg_.csv_out.dir, cfg_.csv_out.openface, cfg_.csv_out.greta25}, metrics_);
+    csv_ = std::make_unique<CsvRecorder>(cfg_.csv_out, metrics_);
   pipeline_.add_sink(this);
 }
 
 std::unique_ptr<net::HttpServer> Outputs::make_server(std::chrono::steady_clock::time_point started,
                                                       const std::string& audio_file) {
   started_ = started;
-  net::HttpServerOptions o;
+  net::HttpServerOptions o = cfg_.http;  // with the token in effect (parse_config resolved http.token_file)
   o.audio_file = audio_file;
-  o.bind = cfg_.http.bind;
-  o.port = static_cast<std::uint16_t>(cfg_.http.port);
-  o.token = cfg_.http.resolved_token;
-  o.allowed_origins = cfg_.ws.allowed_origins;
-  o.max_clients = static_cast<std::size_t>(cfg_.ws.max_clients);
-  o.max_ingest = static_cast<std::size_t>(cfg_.ws.max_ingest);
-  o.max_message_bytes = static_cast<std::size_t>(cfg_.ws.max_message_bytes);
-  o.max_text_bytes = static_cast<std::size_t>(cfg_.ws.max_text_bytes);
-  o.ping_interval_s = cfg_.ws.ping_interval_s;
-  o.dead_after_s = cfg_.ws.dead_after_s;
-  o.ingest_idle_s = cfg_.ws.ingest_idle_s;
-  o.no_stream_close_s = cfg_.ws.no_stream_close_s;
-  o.send_queue = static_cast<std::size_t>(cfg_.ws.send_queue);
-  o.ingest_buffer_s = cfg_.ws.ingest_buffer_s;
-  o.web_root = cfg_.http.web_root;
   if (!o.web_root.empty() && !fs::is_directory(o.web_root)) {
     spdlog::warn("http.web_root {}: not a directory; the viewer is off", o.web_root);
     o.web_root.clear();
   }
-  o.io_threads = static_cast<unsigned>(cfg_.http.io_threads);
   auto s = std::make_unique<net::HttpServer>(o, *this, spdlog::default_logger());
   server_ = s.get();
   return s;
@@ -139,6 +98,7 @@ void Outputs::stop() {
   if (udp_in_) udp_in_->stop();
   if (udp_out_) udp_out_->stop();
   if (zmq_) zmq_->stop();
+  if (asap_) asap_->stop();
   if (vmc_) vmc_->stop();
   if (csv_) csv_->stop();
 }
@@ -148,11 +108,12 @@ void Outputs::stop() {
 std::string Outputs::healthz(int& status) {
   status = 200;
   const double up = std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
-  return nlohmann::json{{"status", "ok"},
-                        {"uptime_s", std::round(up * 10) / 10},
-                        {"model", cfg_.uses_rules() ? "rules" : cfg_.model},
-                        {"streams", pipeline_.active_streams()}}
-      .dump();
+  nlohmann::json j{{"status", "ok"},
+                   {"uptime_s", std::round(up * 10) / 10},
+                   {"model", cfg_.uses_rules() ? "rules" : cfg_.model},
+                   {"streams", pipeline_.active_streams()}};
+  j.update(health_details_);
+  return j.dump();
 }
 
 std::string Outputs::metrics_text() {
@@ -244,14 +205,16 @@ void Outputs::frame(const StreamInfo& s, const OutFrame& out) {
   const core::BehaviourFrame& f = out.frame;
   if (server_) server_->stream_frame(s.id, out.json);
   if (csv_) csv_->frame(s.id, s.epoch, f);
-  if ((udp_out_ || zmq_ || vmc_) && is_push_target(s.id)) {
+  if ((udp_out_ || zmq_ || asap_ || vmc_) && is_push_target(s.id)) {
     if (udp_out_) udp_out_->frame(s.id, s.epoch, f);
     if (zmq_) zmq_->push(f);
+    if (asap_) asap_->push(f);
     if (vmc_) vmc_->push(f);
   }
 }
 
 void Outputs::end(const StreamInfo& s, const std::string& json) {
+  if (asap_ && is_push_target(s.id)) asap_->end_of_stream();
   if (server_) server_->stream_end(s.id, json);
   if (udp_out_) udp_out_->end(s.id, s.epoch, json);
   if (csv_) csv_->end(s.id, s.epoch);

@@ -13,8 +13,10 @@
 #include <vector>
 
 #include <boost/asio/io_context.hpp>
+#include <nlohmann/json.hpp>
 
 #include "behave/config/daemon_config.hpp"
+#include "behave/net/greta_asap.hpp"
 #include "behave/net/greta_zmq.hpp"
 #include "behave/net/http_server.hpp"
 #include "behave/net/udp_frames.hpp"
@@ -37,6 +39,8 @@ class Outputs : public net::ServerHandler, public Sink {
   // audio_file: the file source's audio, served at /v1/audio for the viewer ("" = none).
   std::unique_ptr<net::HttpServer> make_server(std::chrono::steady_clock::time_point started, const std::string& audio_file);
   void stop_ingest();  // UDP ingest: ends its streams
+  // Added to every /healthz answer (e.g. the threads in use); before make_server().
+  void set_health_details(nlohmann::json details) { health_details_ = std::move(details); }
   void stop();         // push outputs; writes the Greta 25 fps CSVs
 
   // ServerHandler
@@ -66,6 +70,7 @@ class Outputs : public net::ServerHandler, public Sink {
   std::chrono::steady_clock::time_point started_;
   std::unique_ptr<net::UdpFrameSink> udp_out_;
   std::unique_ptr<net::GretaZmqPublisher> zmq_;
+  std::unique_ptr<net::GretaAsapClient> asap_;
   std::unique_ptr<net::VmcSink> vmc_;
   std::unique_ptr<net::UdpIngest> udp_in_;
 
@@ -74,6 +79,7 @@ class Outputs : public net::ServerHandler, public Sink {
   std::map<std::string, Pipeline::StreamPtr> udp_streams_;     // UDP ingest by name
   std::vector<std::pair<std::string, bool>> active_;           // open streams in start order (id, is_ingest)
   std::unique_ptr<CsvRecorder> csv_;
+  nlohmann::json health_details_ = nlohmann::json::object();
 };
 
 }  // namespace behave::daemon

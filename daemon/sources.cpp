@@ -145,7 +145,7 @@ std::vector<std::string> list_input_devices() {
   return out;
 }
 
-MicSource::MicSource(Pipeline& p, MicOptions o, Metrics& m) : p_(p), o_(std::move(o)), m_(m), ring_(48000 * 4) {}
+MicSource::MicSource(Pipeline& p, config::MicConfig o, Metrics& m) : p_(p), o_(std::move(o)), m_(m), ring_(48000 * 4) {}
 
 MicSource::~MicSource() { stop(); }
 

@@ -10,6 +10,7 @@
 #include <thread>
 #include <vector>
 
+#include "behave/config/daemon_config.hpp"
 #include "pipeline.hpp"
 
 namespace behave::daemon {
@@ -49,11 +50,6 @@ class SpscRing {
   std::atomic<std::uint64_t> head_{0}, tail_{0};
 };
 
-struct MicOptions {
-  std::string device;        // "" = default input, a number = device index, else a name substring
-  int sample_rate = 0;       // 0 = the device's default rate
-  double reopen_backoff_s = 1.0, reopen_backoff_max_s = 30.0;
-};
 
 // True if PortAudio sees at least one input device.
 bool microphone_available();
@@ -62,7 +58,9 @@ std::vector<std::string> list_input_devices();
 
 class MicSource {
  public:
-  MicSource(Pipeline& p, MicOptions o, Metrics& m);
+  // source.mic: device ("" = default input, a number = device index, else a name substring),
+  // sample_rate (0 = the device's default), the reopen back-off.
+  MicSource(Pipeline& p, config::MicConfig o, Metrics& m);
   ~MicSource();
   void start();  // opens the device (throws std::runtime_error naming it when it cannot)
   void stop();
@@ -75,7 +73,7 @@ class MicSource {
   bool open_device(std::string& error);
   void close_device();
   Pipeline& p_;
-  MicOptions o_;
+  config::MicConfig o_;
   Metrics& m_;
   void* pa_stream_ = nullptr;
   int channels_ = 1;

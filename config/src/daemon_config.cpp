@@ -13,75 +13,30 @@
 #include <sstream>
 #include <system_error>
 
+#include "behave/core/stream_schema.hpp"
+#include "behave/net/addresses.hpp"
+#include "behave/net/net_schema.hpp"
+
 namespace behave::config {
 
+using namespace core::schema;
+using core::JsonError;
 using core::ObjectReader;
-using core::parse_json;
-using core::show_json;
-using core::closest_match;
+using net::check_host;
+using net::check_host_port;
+using net::HostPort;
+using net::is_loopback_host;
+using net::split_host_port;
 
 namespace {
 
-using ojson = nlohmann::ordered_json;
-
-// ---- enums -----------------------------------------------------------------------------------
-
-constexpr std::array<const char*, 3> kStochastic{"none", "dropout", "noise"};
-constexpr std::array<const char*, 2> kWeights{"uniform", "hann"};
-constexpr std::array<const char*, 4> kFilter{"none", "one_euro", "butter2", "sg_causal"};
-constexpr std::array<const char*, 2> kSmoothingMode{"causal", "none"};
-constexpr std::array<const char*, 2> kBlinkMode{"midrange", "absolute"};
-constexpr std::array<const char*, 4> kSourceMode{"auto", "mic", "file", "none"};
-constexpr std::array<const char*, 2> kAuC{"ones", "threshold"};
-constexpr std::array<const char*, 3> kEyes{"bones", "blendshapes", "both"};
-constexpr std::array<const char*, 2> kBlendSet{"arkit", "vrm0"};
-constexpr std::array<const char*, 5> kLogLevel{"trace", "debug", "info", "warn", "error"};
-constexpr std::array<const char*, 2> kLogTarget{"stderr", "journal"};
-
-template <class E, std::size_t N>
-void read_enum_as(ObjectReader& r, const std::string& key, E& out, const std::array<const char*, N>& names) {
-  std::string s = names[static_cast<std::size_t>(out)];
-  r.read_enum(key, s, std::vector<std::string>(names.begin(), names.end()));
-  for (std::size_t i = 0; i < N; ++i)
-    if (s == names[i]) out = static_cast<E>(i);
-}
-
-// ---- value checks -------------------------------------------------------------------------------
-
 constexpr std::size_t kMaxPath = 4096;
+const std::vector<std::string> kSourceMode{"auto", "mic", "file", "none"};
+const std::vector<std::string> kLogLevel{"trace", "debug", "info", "warn", "error"};
+const std::vector<std::string> kLogTarget{"stderr", "journal"};
 
 [[noreturn]] void fail(const std::string& path, const nlohmann::json& value, const std::string& why) {
-  throw ConfigError(path + " = " + show_json(value) + ": " + why);
-}
-
-// A double as the user most likely wrote it: 10 rather than 10.0.
-nlohmann::json num(double x) {
-  if (std::isfinite(x) && std::floor(x) == x && std::abs(x) < 1e15) return static_cast<std::int64_t>(x);
-  return x;
-}
-
-std::string fmt(double x) {
-  std::ostringstream s;
-  s << x;
-  return s.str();
-}
-
-// A number strictly between lo and hi.
-void read_open(ObjectReader& r, const std::string& key, double& out, double lo, double hi, const std::string& note) {
-  const nlohmann::json* v = r.get(key);
-  if (!v) return;
-  const std::string why = "must be a number above " + fmt(lo) + " and below " + fmt(hi) + note;
-  if (!v->is_number()) fail(r.path_of(key), *v, why);
-  const double x = v->get<double>();
-  if (!std::isfinite(x) || !(x > lo && x < hi)) fail(r.path_of(key), *v, why);
-  out = x;
-}
-
-bool valid_stream_id(const std::string& s) {
-  if (s.empty() || s.size() > 32) return false;
-  return std::all_of(s.begin(), s.end(), [](char c) {
-    return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '.' || c == '-';
-  });
+  throw ConfigError(path + " = " + core::show_json(value) + ": " + why);
 }
 
 // RFC 6750 b64token: 1*( ALPHA / DIGIT / "-" / "." / "_" / "~" / "+" / "/" ) *"=".
@@ -97,40 +52,6 @@ bool valid_token(const std::string& s) {
 const char* const kTokenRule =
     "must be 1-1024 token characters (A-Z a-z 0-9 - . _ ~ + /, then optional trailing =)";
 
-std::string check_origin(const std::string& o) {
-  const std::string form = "expected an Origin like https://example.com or http://host:8080 (scheme, host, optional port; no path)";
-  std::string rest;
-  if (o.rfind("http://", 0) == 0) rest = o.substr(7);
-  else if (o.rfind("https://", 0) == 0) rest = o.substr(8);
-  else return "the scheme must be http:// or https://; " + form;
-  if (rest.find('/') != std::string::npos) return "no path or trailing '/' allowed; " + form;
-  if (rest.empty()) return "no host; " + form;
-  // With a port, it is host:port; without, a bare host or [IPv6].
-  const bool bracketed = rest.front() == '[';
-  const auto last_colon = rest.rfind(':');
-  const bool has_port = bracketed ? (rest.find("]:") != std::string::npos) : last_colon != std::string::npos;
-  if (has_port) return check_host_port(rest, false);
-  if (bracketed) {
-    if (rest.back() != ']') return "unclosed '['; " + form;
-    return check_host_port(rest + ":1", false);  // validates the bracketed IPv6 address
-  }
-  return check_host(rest);
-}
-
-std::string check_target(const std::string& s) { return check_host_port(s, false); }
-std::string check_host_port_or_zero(const std::string& s) { return check_host_port(s, true); }
-std::string check_bind_host(const std::string& s) {
-  const std::string why = check_host(s);
-  return why.empty() ? why : why + " (expected an IPv4 or IPv6 address or a host name, e.g. 127.0.0.1, ::1, 0.0.0.0)";
-}
-
-std::string check_shape(const std::string& s) {
-  if (s.empty() || s.size() > 64) return "a blend shape name must be 1-64 bytes";
-  for (char c : s)
-    if (c <= 0x20 || c >= 0x7f) return "a blend shape name must be printable ASCII without spaces";
-  return "";
-}
-
 // Readable regular file; the reason otherwise. stat() first, so that a FIFO cannot block the open.
 std::string check_readable_file(const std::string& p) {
   struct stat st {};
@@ -141,6 +62,8 @@ std::string check_readable_file(const std::string& p) {
   std::fclose(f);
   return "";
 }
+
+std::string check_readable_file_or_empty(const std::string& p) { return p.empty() ? "" : check_readable_file(p); }
 
 std::string read_token_file(const std::string& key_path, const std::string& p) {
   const nlohmann::json shown(p);
@@ -184,422 +107,188 @@ bool hosts_overlap(const std::string& a, const std::string& b) {
   return lower(a) == lower(b);
 }
 
+// The host and port of a ZeroMQ tcp:// endpoint; port 0 for an ephemeral one (host:*).
 HostPort zmq_host_port(const std::string& endpoint) {
   const std::string rest = endpoint.substr(6);  // after tcp://
   if (rest.rfind("*:", 0) == 0) return HostPort{"*", std::stoi(rest.substr(2))};
+  if (rest.size() > 2 && rest.compare(rest.size() - 2, 2, ":*") == 0) return HostPort{split_host_port(rest.substr(0, rest.size() - 2) + ":1").host, 0};
   return split_host_port(rest);
 }
 
-// ---- sections ------------------------------------------------------------------------------------
+// ---- The daemon's own tables ---------------------------------------------------------------------
 
-void read_inference(ObjectReader r, InferenceConfig& c) {
-  read_enum_as(r, "stochastic", c.stochastic, kStochastic);
-  std::int64_t seed = static_cast<std::int64_t>(c.seed);
-  r.read("seed", seed, 0, std::numeric_limits<std::int64_t>::max());
-  c.seed = static_cast<std::uint64_t>(seed);
-  r.read("workers", c.workers, 1, 64);
-  r.read("torch_threads", c.torch_threads, 1, 256);
-  r.read("batch_max", c.batch_max, 1, 1024);
-  r.read("lookahead_ms", c.lookahead_ms, 0, 4000);
-  r.read("hop_frames", c.hop_frames, 1, kModelWindowFrames);
-  read_enum_as(r, "weights", c.weights, kWeights);
-  r.finish();
+Schema<SchedulingConfig> scheduling_schema() {
+  using S = SchedulingConfig;
+  Schema<S> t;
+  t.add(integer<S>({"workers"}, &S::workers, 1, 64, "pipeline worker threads: features, windows, smoothing of every stream"));
+  t.add(integer<S>({"torch_threads"}, &S::torch_threads, 1, 256,
+                   "LibTorch intra-op threads, one pool shared by the workers (workers x torch_threads should not exceed the cores)"));
+  t.add(integer<S>({"batch_max"}, &S::batch_max, 1, 1024, "most windows (of any streams) in one inference call"));
+  return t;
 }
 
-void read_filter(ObjectReader r, FilterConfig& f) {
-  const std::string nyquist = " (half the " + std::to_string(kFps) + " fps frame rate)";
-  read_enum_as(r, "filter", f.filter, kFilter);
-  read_open(r, "cutoff_hz", f.cutoff_hz, 0.0, kFps / 2.0, nyquist);
-  read_open(r, "min_cutoff_hz", f.min_cutoff_hz, 0.0, kFps / 2.0, nyquist);
-  r.read("beta", f.beta, 0.0, 1000.0);
-  read_open(r, "d_cutoff_hz", f.d_cutoff_hz, 0.0, kFps / 2.0, nyquist);
-  r.read("window", f.window, 3, 121);
-  r.read("order", f.order, 0, 120);
-  r.read("delay_frames", f.delay_frames, 0, 60);
-  r.finish();
-  if (f.window % 2 == 0) fail(r.path_of("window"), f.window, "must be odd, 3-121");
-  if (f.filter == FilterKind::sg_causal) {
-    if (f.order >= f.window)
-      fail(r.path_of("order"), f.order, "must be below " + r.path_of("window") + " = " + std::to_string(f.window));
-    if (f.delay_frames > (f.window - 1) / 2)
-      fail(r.path_of("delay_frames"), f.delay_frames,
-           "must be 0-" + std::to_string((f.window - 1) / 2) + " ((window - 1) / 2 with " + r.path_of("window") +
-               " = " + std::to_string(f.window) + ")");
-  }
+Schema<SourceConfig> source_schema() {
+  using S = SourceConfig;
+  Schema<S> t;
+  t.add(choice<S>({"mode"}, &S::mode, kSourceMode,
+                  "the daemon's local audio: auto (source.file.path if set, else the microphone if enabled and present, else "
+                  "fallback_file looped), mic, file, or none (network ingest only, which is always available)"));
+  t.add(boolean<S>({"mic", "enabled"}, [](S& s) -> bool& { return s.mic.enabled; }, "the microphone may be used (auto or mic)"));
+  t.add(text<S>({"mic", "device"}, [](S& s) -> std::string& { return s.mic.device; }, 256, true,
+                "PortAudio input device, by name or index (\"3\"); \"\" = the system's default input"));
+  t.add(custom<S>(
+      {"mic", "sample_rate"}, "integer", "0, or 8000-192000", "capture rate, Hz; 0 = the device's default rate",
+      [](ObjectReader& r, const std::string& key, S& s, const std::string& path) {
+        r.read(key, s.mic.sample_rate, 0, 192000);
+        if (s.mic.sample_rate != 0 && s.mic.sample_rate < 8000) fail(path, s.mic.sample_rate, "must be 0 (the device's default) or 8000-192000");
+      },
+      [](const S& s, const std::string& path) {
+        if (s.mic.sample_rate != 0 && (s.mic.sample_rate < 8000 || s.mic.sample_rate > 192000))
+          fail(path, s.mic.sample_rate, "must be 0 (the device's default) or 8000-192000");
+      },
+      [](const S& s) { return ojson(s.mic.sample_rate); }));
+  t.add(number<S>({"mic", "reopen_backoff_s"}, [](S& s) -> double& { return s.mic.reopen_backoff_s; }, 0.1, 3600.0,
+                  "wait before reopening a lost device, doubled after each failed attempt, s"));
+  t.add(number<S>({"mic", "reopen_backoff_max_s"}, [](S& s) -> double& { return s.mic.reopen_backoff_max_s; }, 0.1, 3600.0,
+                  "the longest such wait, s (at least reopen_backoff_s)"));
+  t.add(text<S>({"file", "path"}, [](S& s) -> std::string& { return s.file.path; }, kMaxPath, true,
+                "an audio file (anything libsndfile reads) played as the local stream in place of the microphone; \"\" = none; "
+                "checked when the configuration is read",
+                &check_readable_file_or_empty));
+  t.add(boolean<S>({"file", "loop"}, [](S& s) -> bool& { return s.file.loop; }, "restart at the end, or end the stream (reason stop)"));
+  t.add(boolean<S>({"file", "paced"}, [](S& s) -> bool& { return s.file.paced; },
+                   "real-time pacing like a microphone, or as fast as the pipeline takes it (then loop must be false)"));
+  t.add(text<S>({"fallback_file"}, &S::fallback_file, kMaxPath, true,
+                "what mode auto plays, looped, when there is no microphone; \"\" = nothing; checked when it is used"));
+  t.rule([](const S& s, const Paths& p) {
+    if (s.mic.reopen_backoff_max_s < s.mic.reopen_backoff_s)
+      fail(p({"mic", "reopen_backoff_max_s"}), number_json(s.mic.reopen_backoff_max_s),
+           "must be at least " + p({"mic", "reopen_backoff_s"}) + " = " + show_number(s.mic.reopen_backoff_s));
+    if (s.file.loop && !s.file.paced)
+      throw ConfigError(p({"file", "paced"}) + " = false with " + p({"file", "loop"}) +
+                        " = true: an unpaced file would loop forever at full speed; set loop to false or paced to true");
+    if (s.mode == SourceMode::mic && !s.mic.enabled)
+      throw ConfigError(p("mode") + " = \"mic\": needs " + p({"mic", "enabled"}) + " = true");
+    if (s.mode == SourceMode::file && s.file.path.empty())
+      throw ConfigError(p("mode") + " = \"file\": needs " + p({"file", "path"}) + " (it is empty)");
+  });
+  return t;
 }
 
-void read_smoothing(ObjectReader r, SmoothingConfig& c) {
-  read_enum_as(r, "mode", c.mode, kSmoothingMode);
-  read_filter(r.child("head"), c.head);
-  read_filter(r.child("gaze"), c.gaze);
-  read_filter(r.child("eyebrows"), c.eyebrows);
-  read_filter(r.child("mouth"), c.mouth);
-  read_filter(r.child("face"), c.face);
-  ObjectReader b = r.child("blink");
-  b.read("enabled", c.blink.enabled);
-  read_enum_as(b, "threshold_mode", c.blink.threshold_mode, kBlinkMode);
-  b.read("threshold", c.blink.threshold, 0.0, 5.0);
-  b.read("refractory_frames", c.blink.refractory_frames, 0, 3000);
-  b.read("peak", c.blink.peak, 0.0, 5.0);
-  b.read("shoulder", c.blink.shoulder, 0.0, 5.0);
-  b.finish();
-  r.finish();
+Schema<TokenConfig> token_schema() {
+  using T = TokenConfig;
+  Schema<T> t;
+  Field<T> token = custom<T>(
+      {"token"}, "string", "1-1024 token characters (A-Z a-z 0-9 - . _ ~ + /, then =), or """,
+      "bearer token required on /v1/* and /metrics (Authorization: Bearer); \"\" = none; never shown in errors or logs",
+      [](ObjectReader& r, const std::string& key, T& c, const std::string& path) {
+        const nlohmann::json* v = r.get(key);
+        if (!v) return;
+        if (!v->is_string()) throw ConfigError(path + " (value not shown): must be a string");
+        c.token = v->get<std::string>();
+        if (!c.token.empty() && !valid_token(c.token))
+          throw ConfigError(path + " (value not shown): " + kTokenRule + ", or "" for no token");
+      },
+      [](const T& c, const std::string& path) {
+        if (!c.token.empty() && !valid_token(c.token)) throw ConfigError(path + " (value not shown): " + kTokenRule + ", or "" for no token");
+      },
+      [](const T& c) { return ojson(c.token); });
+  token.secret = true;
+  t.add(std::move(token));
+  t.add(text<T>({"token_file"}, &T::token_file, kMaxPath, true,
+                "a file holding the token (trailing whitespace ignored), read when the configuration is read; not with token"));
+  t.rule([](const T& c, const Paths& p) {
+    if (!c.token.empty() && !c.token_file.empty())
+      throw ConfigError(p("token") + " and " + p("token_file") + " are both set: use one of them");
+  });
+  return t;
 }
 
-void read_source(ObjectReader r, SourceConfig& c) {
-  read_enum_as(r, "mode", c.mode, kSourceMode);
-  ObjectReader m = r.child("mic");
-  m.read("enabled", c.mic.enabled);
-  m.read_text("device", c.mic.device, 256, true);
-  m.read("sample_rate", c.mic.sample_rate, 0, 192000);
-  if (c.mic.sample_rate != 0 && c.mic.sample_rate < 8000)
-    fail(m.path_of("sample_rate"), c.mic.sample_rate, "must be 0 (the device's default) or 8000-192000");
-  m.read("reopen_backoff_s", c.mic.reopen_backoff_s, 0.1, 3600.0);
-  m.read("reopen_backoff_max_s", c.mic.reopen_backoff_max_s, 0.1, 3600.0);
-  m.finish();
-  if (c.mic.reopen_backoff_max_s < c.mic.reopen_backoff_s)
-    fail(m.path_of("reopen_backoff_max_s"), num(c.mic.reopen_backoff_max_s),
-         "must be at least " + m.path_of("reopen_backoff_s") + " = " + fmt(c.mic.reopen_backoff_s));
-  ObjectReader f = r.child("file");
-  f.read_text("path", c.file.path, kMaxPath, true);
-  f.read("loop", c.file.loop);
-  f.read("paced", c.file.paced);
-  f.finish();
-  if (!c.file.path.empty()) {
-    const std::string why = check_readable_file(c.file.path);
-    if (!why.empty()) fail(f.path_of("path"), c.file.path, why);
-  }
-  if (c.file.loop && !c.file.paced)
-    throw ConfigError(f.path_of("paced") + " = false with " + f.path_of("loop") +
-                      " = true: an unpaced file would loop forever at full speed; set loop to false or paced to true");
-  r.read_text("fallback_file", c.fallback_file, kMaxPath, true);
-  r.finish();
-  if (c.mode == SourceMode::mic && !c.mic.enabled)
-    throw ConfigError(r.path_of("mode") + " = \"mic\": needs " + m.path_of("enabled") + " = true");
-  if (c.mode == SourceMode::file && c.file.path.empty())
-    throw ConfigError(r.path_of("mode") + " = \"file\": needs " + f.path_of("path") + " (it is empty)");
-}
-
-void read_http(ObjectReader r, HttpConfig& c) {
-  r.read_checked("bind", c.bind, &check_bind_host);
-  r.read("port", c.port, 0, 65535);
-  if (const nlohmann::json* v = r.get("token")) {
-    if (!v->is_string()) throw ConfigError(r.path_of("token") + " (value not shown): must be a string");
-    c.token = v->get<std::string>();
-    if (!c.token.empty() && !valid_token(c.token))
-      throw ConfigError(r.path_of("token") + " (value not shown): " + kTokenRule + ", or \"\" for no token");
-  }
-  r.read_text("token_file", c.token_file, kMaxPath, true);
-  r.read_text("web_root", c.web_root, kMaxPath, true);
-  r.read("io_threads", c.io_threads, 1, 64);
-  r.finish();
-  if (!c.token.empty() && !c.token_file.empty())
-    throw ConfigError(r.path_of("token") + " and " + r.path_of("token_file") + " are both set: use one of them");
-  c.resolved_token = c.token.empty() && !c.token_file.empty() ? read_token_file(r.path_of("token_file"), c.token_file) : c.token;
-}
-
-void read_ws(ObjectReader r, WsConfig& c) {
-  r.read("max_clients", c.max_clients, 1, 1024);
-  r.read("max_ingest", c.max_ingest, 0, 1024);
-  r.read("max_message_bytes", c.max_message_bytes, 1024, 16 * 1024 * 1024);
-  r.read("max_text_bytes", c.max_text_bytes, 256, 1024 * 1024);
-  r.read("ping_interval_s", c.ping_interval_s, 1.0, 3600.0);
-  r.read("dead_after_s", c.dead_after_s, 2.0, 7200.0);
-  r.read("ingest_idle_s", c.ingest_idle_s, 0.5, 3600.0);
-  r.read("no_stream_close_s", c.no_stream_close_s, 1.0, 3600.0);
-  r.read("send_queue", c.send_queue, 1, 10000);
-  r.read("ingest_buffer_s", c.ingest_buffer_s, 0.5, 300.0);
-  r.read_string_array("allowed_origins", c.allowed_origins, 64, &check_origin);
-  r.finish();
-  if (c.max_ingest > c.max_clients)
-    fail(r.path_of("max_ingest"), c.max_ingest,
-         "must not exceed " + r.path_of("max_clients") + " = " + std::to_string(c.max_clients) +
-             " (each ingest stream is a WebSocket connection)");
-  if (!(c.dead_after_s > c.ping_interval_s))
-    fail(r.path_of("dead_after_s"), num(c.dead_after_s),
-         "must be above " + r.path_of("ping_interval_s") + " = " + fmt(c.ping_interval_s));
-}
-
-void read_udp_out(ObjectReader r, UdpOutConfig& c) {
-  r.read("enabled", c.enabled);
-  r.read_string_array("targets", c.targets, 16, &check_target);
-  r.finish();
-  if (c.enabled && c.targets.empty())
-    throw ConfigError(r.path_of("targets") + " = []: " + r.path_of("enabled") + " = true needs at least one target");
-}
-
-void read_udp_in(ObjectReader r, UdpInConfig& c) {
-  r.read("enabled", c.enabled);
-  r.read_checked("bind", c.bind, &check_host_port_or_zero);
-  r.read("jitter_ms", c.jitter_ms, 0, 1000);
-  r.read("max_gap_s", c.max_gap_s, 0.05, 60.0);
-  r.read("idle_s", c.idle_s, 0.1, 3600.0);
-  r.read("max_streams", c.max_streams, 1, 256);
-  r.finish();
-  const double jitter_s = c.jitter_ms / 1000.0;
-  const std::string j = r.path_of("jitter_ms") + " = " + std::to_string(c.jitter_ms);
-  if (!(c.max_gap_s > jitter_s)) fail(r.path_of("max_gap_s"), num(c.max_gap_s), "must be longer than " + j + " ms");
-  if (!(c.idle_s > jitter_s)) fail(r.path_of("idle_s"), num(c.idle_s), "must be longer than " + j + " ms");
-}
-
-void read_greta(ObjectReader r, GretaConfig& c) {
-  ObjectReader z = r.child("zmq");
-  z.read("enabled", c.zmq.enabled);
-  z.read_checked("endpoint", c.zmq.endpoint, &check_zmq_tcp_endpoint);
-  z.read("header_interval_s", c.zmq.header_interval_s, 0.1, 60.0);
-  read_enum_as(z, "au_c", c.zmq.au_c, kAuC);
-  z.read("invert_gaze_y", c.zmq.invert_gaze_y);
-  z.finish();
-  ObjectReader a = r.child("asap");
-  a.read("enabled", c.asap.enabled);
-  a.read_checked("connect", c.asap.connect, &check_target);
-  a.read("retry_s", c.asap.retry_s, 0.1, 600.0);
-  a.finish();
-  r.finish();
-}
-
-void read_au_map(ObjectReader& vmc, std::map<std::string, std::vector<BlendTarget>>& map) {
-  const nlohmann::json* v = vmc.get("au_map");
-  if (!v) return;
-  const std::string path = vmc.path_of("au_map");
-  if (!v->is_object()) fail(path, *v, "must be an object: AU name -> [{\"shape\": name, \"gain\": g}, ...]");
-  const auto& names = au_names();
-  for (auto it = v->begin(); it != v->end(); ++it) {
-    const std::string au_path = path + "." + it.key();
-    if (std::find(names.begin(), names.end(), it.key()) == names.end()) {
-      const std::string best = closest_match(it.key(), names);
-      std::string list;
-      for (const auto& n : names) list += (list.empty() ? "" : ", ") + n;
-      throw ConfigError(au_path + ": unknown AU" + (best.empty() ? "" : "; did you mean \"" + best + "\"?") +
-                        " (allowed: " + list + ")");
+Schema<CsvOutConfig> csv_out_schema() {
+  using C = CsvOutConfig;
+  Schema<C> t;
+  t.add(text<C>({"dir"}, &C::dir, kMaxPath, true, "directory of the recordings <stream>-<epoch>.*.csv; \"\" = none"));
+  t.add(boolean<C>({"greta25"}, &C::greta25, "Greta's 25 fps 32-column CSV (protocols.md §4.2), written row by row"));
+  t.add(boolean<C>({"openface"}, &C::openface, "the OpenFace 2.x 53-column CSV at 30 fps (protocols.md §5)"));
+  t.rule([](const C& c, const Paths& p) {
+    for (const char* k : {"greta25", "openface"}) {
+      const bool on = std::string(k) == "greta25" ? c.greta25 : c.openface;
+      if (on && c.dir.empty()) throw ConfigError(p(k) + " = true: needs " + p("dir") + " (the directory to write to; it is empty)");
     }
-    const auto& arr = it.value();
-    if (!arr.is_array()) fail(au_path, arr, "must be an array of {\"shape\": name, \"gain\": g}");
-    if (arr.size() > 16) fail(au_path, arr, "must have at most 16 targets");
-    std::vector<BlendTarget> targets;
-    for (std::size_t i = 0; i < arr.size(); ++i) {
-      const std::string ep = au_path + "[" + std::to_string(i) + "]";
-      ObjectReader t(arr[i], ep);
-      BlendTarget bt;
-      bt.shape.clear();
-      if (!t.has("shape")) throw ConfigError(ep + ".shape: missing (each target needs a shape name)");
-      t.read("shape", bt.shape);
-      const std::string why = check_shape(bt.shape);
-      if (!why.empty()) fail(t.path_of("shape"), bt.shape, why);
-      t.read("gain", bt.gain, 0.0, 100.0);
-      t.finish();
-      for (const auto& other : targets)
-        if (lower(other.shape) == lower(bt.shape))
-          fail(t.path_of("shape"), bt.shape, "listed twice for " + it.key() + " (names match case-insensitively)");
-      targets.push_back(bt);
-    }
-    map[it.key()] = std::move(targets);
-  }
+  });
+  return t;
 }
 
-void read_vmc(ObjectReader r, VmcConfig& c) {
-  r.read("enabled", c.enabled);
-  r.read_checked("target", c.target, &check_target);
-  r.read("bundle", c.bundle);
-  r.read("max_datagram", c.max_datagram, 256, 65507);
-  read_enum_as(r, "eyes", c.eyes, kEyes);
-  read_enum_as(r, "blendshape_set", c.blendshape_set, kBlendSet);
-  read_au_map(r, c.au_map);
-  ObjectReader b = r.child("bone_pos");
-  auto bone = [&](const char* key, std::array<double, 3>& out) {
-    std::vector<double> v(out.begin(), out.end());
-    b.read_number_array(key, v, 3, -10.0, 10.0);
-    std::copy(v.begin(), v.end(), out.begin());
-  };
-  bone("Head", c.bone_pos.head);
-  bone("LeftEye", c.bone_pos.left_eye);
-  bone("RightEye", c.bone_pos.right_eye);
-  b.finish();
-  r.finish();
+std::string check_output_source(const std::string& s) {
+  return s == "auto" || net::valid_stream_id(s) ? "" : "must be \"auto\" or a stream id of 1-32 characters A-Z a-z 0-9 _ . -";
 }
 
-void read_csv_out(ObjectReader r, CsvOutConfig& c) {
-  r.read_text("dir", c.dir, kMaxPath, true);
-  r.read("greta25", c.greta25);
-  r.read("openface", c.openface);
-  r.finish();
-  for (const char* k : {"greta25", "openface"}) {
-    const bool on = std::string(k) == "greta25" ? c.greta25 : c.openface;
-    if (on && c.dir.empty())
-      throw ConfigError(r.path_of(k) + " = true: needs " + r.path_of("dir") + " (the directory to write to; it is empty)");
-  }
+}  // namespace
+
+// ---- The whole table ----------------------------------------------------------------------------
+
+const Schema<DaemonConfig>& daemon_schema() {
+  static const Schema<DaemonConfig> s = [] {
+    using D = DaemonConfig;
+    Schema<D> t;
+    t.add(text<D>({"model"}, &D::model, kMaxPath, false,
+                  "a model bundle directory (model.md §8), or \"rules\" for the rule-based teacher (a bundle directory named "
+                  "rules is ./rules); the bundle is checked when it is loaded"));
+    t.mount({"inference"}, core::inference_schema(), [](D& d) -> core::InferenceOptions& { return d.inference; });
+    t.mount({"inference"}, scheduling_schema(), [](D& d) -> SchedulingConfig& { return d.scheduling; });
+    t.mount({"inference"}, core::window_schema(), [](D& d) -> core::WindowOptions& { return d.windows; });
+    t.mount({"smoothing"}, core::smoothing_schema(), [](D& d) -> core::CausalSmoothing& { return d.smoothing; });
+    t.mount({"source"}, source_schema(), [](D& d) -> SourceConfig& { return d.source; });
+    t.mount({}, net::http_server_schema(), [](D& d) -> net::HttpServerOptions& { return d.http; });
+    t.mount({"http"}, token_schema(), [](D& d) -> TokenConfig& { return d.token; });
+    t.mount({}, net::udp_out_schema(), [](D& d) -> net::UdpFrameSinkConfig& { return d.udp_out; });
+    t.mount({}, net::udp_in_schema(), [](D& d) -> net::UdpIngestConfig& { return d.udp_in; });
+    t.mount({}, net::greta_zmq_schema(), [](D& d) -> net::GretaZmqConfig& { return d.greta_zmq; });
+    t.mount({}, net::greta_asap_schema(), [](D& d) -> net::GretaAsapConfig& { return d.greta_asap; });
+    t.mount({}, net::vmc_schema(), [](D& d) -> net::VmcConfig& { return d.vmc; });
+    t.mount({"csv_out"}, csv_out_schema(), [](D& d) -> CsvOutConfig& { return d.csv_out; });
+    t.add(text<D>({"outputs", "source"}, [](D& d) -> std::string& { return d.outputs.source; }, 256, true,
+                  "the stream the push outputs (UDP frames, Greta, VMC) follow: \"auto\" (the most recently started active "
+                  "ingest stream, else mic) or a stream id",
+                  &check_output_source, "\"auto\" or [A-Za-z0-9_.-]{1,32}"));
+    t.add(choice<D>({"log", "level"}, [](D& d) -> LogLevel& { return d.log.level; }, kLogLevel,
+                    "the least severe message logged; SIGHUP applies a new level at once"));
+    t.add(choice<D>({"log", "target"}, [](D& d) -> LogTarget& { return d.log.target; }, kLogTarget,
+                    "standard error, or the systemd journal"));
+    // Checks that involve several sections.
+    t.rule([](const D& c, const Paths&) {
+      if (!c.uses_rules()) {
+        const int L = c.windows.lookahead_frames, H = c.windows.hop_frames;
+        if (L + H > core::kWindowFrames)
+          throw ConfigError("inference.lookahead_ms = " + std::to_string(core::lookahead_ms_of_frames(L)) + " (" + std::to_string(L) +
+                            " frames) with inference.hop_frames = " + std::to_string(H) + ": look-ahead + hop must be at most the " +
+                            std::to_string(core::kWindowFrames) + "-frame window, i.e. lookahead_ms <= " +
+                            std::to_string((core::kWindowFrames - H) * 1000 / core::kFps));
+      }
+      if (c.greta_zmq.enabled && c.http.port != 0) {
+        const HostPort z = zmq_host_port(c.greta_zmq.endpoint);
+        if (z.port != 0 && z.port == c.http.port && hosts_overlap(z.host, c.http.bind))
+          throw ConfigError("greta.zmq.endpoint = \"" + c.greta_zmq.endpoint + "\": TCP port " + std::to_string(z.port) +
+                            " is also http.port on http.bind = \"" + c.http.bind + "\"");
+      }
+      if (c.udp_in.enabled) {
+        if (c.udp_out.enabled)
+          for (std::size_t i = 0; i < c.udp_out.targets.size(); ++i)
+            if (c.udp_out.targets[i] == c.udp_in.bind)
+              throw ConfigError("udp_out.targets[" + std::to_string(i) + "] = \"" + c.udp_out.targets[i] +
+                                "\": is udp_in.bind (frames would be sent to the audio ingest)");
+        if (c.vmc.enabled && c.vmc.target == c.udp_in.bind)
+          throw ConfigError("vmc.target = \"" + c.vmc.target + "\": is udp_in.bind (VMC would be sent to the audio ingest)");
+      }
+    });
+    return t;
+  }();
+  return s;
 }
 
-void read_outputs(ObjectReader r, OutputsConfig& c) {
-  r.read("source", c.source);
-  if (r.has("source") && c.source != "auto" && !valid_stream_id(c.source))
-    fail(r.path_of("source"), c.source, "must be \"auto\" or a stream id of 1-32 characters A-Z a-z 0-9 _ . -");
-  r.finish();
-}
+// ---- Writing -------------------------------------------------------------------------------------
 
-void read_log(ObjectReader r, LogConfig& c) {
-  read_enum_as(r, "level", c.level, kLogLevel);
-  read_enum_as(r, "target", c.target, kLogTarget);
-  r.finish();
-}
-
-// Checks that involve several sections.
-void cross_check(const DaemonConfig& c) {
-  if (!c.uses_rules()) {
-    const int L = c.inference.lookahead_frames();
-    if (L + c.inference.hop_frames > kModelWindowFrames)
-      throw ConfigError("inference.lookahead_ms = " + std::to_string(c.inference.lookahead_ms) + " (" + std::to_string(L) +
-                        " frames) with inference.hop_frames = " + std::to_string(c.inference.hop_frames) +
-                        ": look-ahead + hop must be at most the " + std::to_string(kModelWindowFrames) +
-                        "-frame window, i.e. lookahead_ms <= " +
-                        std::to_string((kModelWindowFrames - c.inference.hop_frames) * 1000 / kFps));
-  }
-  if (c.greta.zmq.enabled && c.http.port != 0) {
-    const HostPort z = zmq_host_port(c.greta.zmq.endpoint);
-    if (z.port == c.http.port && hosts_overlap(z.host, c.http.bind))
-      throw ConfigError("greta.zmq.endpoint = \"" + c.greta.zmq.endpoint + "\": TCP port " + std::to_string(z.port) +
-                        " is also http.port on http.bind = \"" + c.http.bind + "\"");
-  }
-  if (c.udp_in.enabled) {
-    if (c.udp_out.enabled)
-      for (std::size_t i = 0; i < c.udp_out.targets.size(); ++i)
-        if (c.udp_out.targets[i] == c.udp_in.bind)
-          throw ConfigError("udp_out.targets[" + std::to_string(i) + "] = \"" + c.udp_out.targets[i] +
-                            "\": is udp_in.bind (frames would be sent to the audio ingest)");
-    if (c.vmc.enabled && c.vmc.target == c.udp_in.bind)
-      throw ConfigError("vmc.target = \"" + c.vmc.target + "\": is udp_in.bind (VMC would be sent to the audio ingest)");
-  }
-}
-
-// ---- writing ---------------------------------------------------------------------------------
-
-ojson filter_json(const FilterConfig& f) {
-  ojson j;
-  j["filter"] = to_string(f.filter);
-  j["cutoff_hz"] = f.cutoff_hz;
-  j["min_cutoff_hz"] = f.min_cutoff_hz;
-  j["beta"] = f.beta;
-  j["d_cutoff_hz"] = f.d_cutoff_hz;
-  j["window"] = f.window;
-  j["order"] = f.order;
-  j["delay_frames"] = f.delay_frames;
-  return j;
-}
-
-ojson to_ordered_json(const DaemonConfig& c) {
-  ojson j;
-  j["model"] = c.model;
-
-  auto& inf = j["inference"];
-  inf["stochastic"] = to_string(c.inference.stochastic);
-  inf["seed"] = c.inference.seed;
-  inf["workers"] = c.inference.workers;
-  inf["torch_threads"] = c.inference.torch_threads;
-  inf["batch_max"] = c.inference.batch_max;
-  inf["lookahead_ms"] = c.inference.lookahead_ms;
-  inf["hop_frames"] = c.inference.hop_frames;
-  inf["weights"] = to_string(c.inference.weights);
-
-  auto& sm = j["smoothing"];
-  sm["mode"] = to_string(c.smoothing.mode);
-  sm["head"] = filter_json(c.smoothing.head);
-  sm["gaze"] = filter_json(c.smoothing.gaze);
-  sm["eyebrows"] = filter_json(c.smoothing.eyebrows);
-  sm["mouth"] = filter_json(c.smoothing.mouth);
-  sm["face"] = filter_json(c.smoothing.face);
-  auto& bl = sm["blink"];
-  bl["enabled"] = c.smoothing.blink.enabled;
-  bl["threshold_mode"] = to_string(c.smoothing.blink.threshold_mode);
-  bl["threshold"] = c.smoothing.blink.threshold;
-  bl["refractory_frames"] = c.smoothing.blink.refractory_frames;
-  bl["peak"] = c.smoothing.blink.peak;
-  bl["shoulder"] = c.smoothing.blink.shoulder;
-
-  auto& src = j["source"];
-  src["mode"] = to_string(c.source.mode);
-  src["mic"]["enabled"] = c.source.mic.enabled;
-  src["mic"]["device"] = c.source.mic.device;
-  src["mic"]["sample_rate"] = c.source.mic.sample_rate;
-  src["mic"]["reopen_backoff_s"] = c.source.mic.reopen_backoff_s;
-  src["mic"]["reopen_backoff_max_s"] = c.source.mic.reopen_backoff_max_s;
-  src["file"]["path"] = c.source.file.path;
-  src["file"]["loop"] = c.source.file.loop;
-  src["file"]["paced"] = c.source.file.paced;
-  src["fallback_file"] = c.source.fallback_file;
-
-  auto& http = j["http"];
-  http["bind"] = c.http.bind;
-  http["port"] = c.http.port;
-  http["token"] = c.http.token;
-  http["token_file"] = c.http.token_file;
-  http["web_root"] = c.http.web_root;
-  http["io_threads"] = c.http.io_threads;
-
-  auto& ws = j["ws"];
-  ws["max_clients"] = c.ws.max_clients;
-  ws["max_ingest"] = c.ws.max_ingest;
-  ws["max_message_bytes"] = c.ws.max_message_bytes;
-  ws["max_text_bytes"] = c.ws.max_text_bytes;
-  ws["ping_interval_s"] = c.ws.ping_interval_s;
-  ws["dead_after_s"] = c.ws.dead_after_s;
-  ws["ingest_idle_s"] = c.ws.ingest_idle_s;
-  ws["no_stream_close_s"] = c.ws.no_stream_close_s;
-  ws["send_queue"] = c.ws.send_queue;
-  ws["ingest_buffer_s"] = c.ws.ingest_buffer_s;
-  ws["allowed_origins"] = c.ws.allowed_origins;
-
-  j["udp_out"]["enabled"] = c.udp_out.enabled;
-  j["udp_out"]["targets"] = c.udp_out.targets;
-
-  auto& ui = j["udp_in"];
-  ui["enabled"] = c.udp_in.enabled;
-  ui["bind"] = c.udp_in.bind;
-  ui["jitter_ms"] = c.udp_in.jitter_ms;
-  ui["max_gap_s"] = c.udp_in.max_gap_s;
-  ui["idle_s"] = c.udp_in.idle_s;
-  ui["max_streams"] = c.udp_in.max_streams;
-
-  auto& z = j["greta"]["zmq"];
-  z["enabled"] = c.greta.zmq.enabled;
-  z["endpoint"] = c.greta.zmq.endpoint;
-  z["header_interval_s"] = c.greta.zmq.header_interval_s;
-  z["au_c"] = to_string(c.greta.zmq.au_c);
-  z["invert_gaze_y"] = c.greta.zmq.invert_gaze_y;
-  auto& a = j["greta"]["asap"];
-  a["enabled"] = c.greta.asap.enabled;
-  a["connect"] = c.greta.asap.connect;
-  a["retry_s"] = c.greta.asap.retry_s;
-
-  auto& v = j["vmc"];
-  v["enabled"] = c.vmc.enabled;
-  v["target"] = c.vmc.target;
-  v["bundle"] = c.vmc.bundle;
-  v["max_datagram"] = c.vmc.max_datagram;
-  v["eyes"] = to_string(c.vmc.eyes);
-  v["blendshape_set"] = to_string(c.vmc.blendshape_set);
-  ojson map = ojson::object();
-  for (const auto& au : au_names()) {  // AU order, every AU
-    ojson list = ojson::array();
-    const auto it = c.vmc.au_map.find(au);
-    if (it != c.vmc.au_map.end())
-      for (const auto& t : it->second) list.push_back(ojson{{"shape", t.shape}, {"gain", t.gain}});
-    map[au] = std::move(list);
-  }
-  v["au_map"] = std::move(map);
-  v["bone_pos"]["Head"] = c.vmc.bone_pos.head;
-  v["bone_pos"]["LeftEye"] = c.vmc.bone_pos.left_eye;
-  v["bone_pos"]["RightEye"] = c.vmc.bone_pos.right_eye;
-
-  j["csv_out"]["dir"] = c.csv_out.dir;
-  j["csv_out"]["greta25"] = c.csv_out.greta25;
-  j["csv_out"]["openface"] = c.csv_out.openface;
-
-  j["outputs"]["source"] = c.outputs.source;
-
-  j["log"]["level"] = to_string(c.log.level);
-  j["log"]["target"] = to_string(c.log.target);
-  return j;
-}
+namespace {
 
 // Pretty JSON: objects one key per line; arrays and objects of scalars that fit stay on one line.
 bool all_scalar(const ojson& j) {
@@ -642,72 +331,19 @@ std::string show_host_port(const std::string& host, int port) {
 
 }  // namespace
 
-// ---- public ---------------------------------------------------------------------------------------
-
-const char* to_string(StochasticMode v) { return kStochastic[static_cast<std::size_t>(v)]; }
-const char* to_string(StitchWeights v) { return kWeights[static_cast<std::size_t>(v)]; }
-const char* to_string(FilterKind v) { return kFilter[static_cast<std::size_t>(v)]; }
-const char* to_string(SmoothingMode v) { return kSmoothingMode[static_cast<std::size_t>(v)]; }
-const char* to_string(BlinkThresholdMode v) { return kBlinkMode[static_cast<std::size_t>(v)]; }
-const char* to_string(SourceMode v) { return kSourceMode[static_cast<std::size_t>(v)]; }
-const char* to_string(AuCMode v) { return kAuC[static_cast<std::size_t>(v)]; }
-const char* to_string(VmcEyes v) { return kEyes[static_cast<std::size_t>(v)]; }
-const char* to_string(BlendshapeSet v) { return kBlendSet[static_cast<std::size_t>(v)]; }
-const char* to_string(LogLevel v) { return kLogLevel[static_cast<std::size_t>(v)]; }
-const char* to_string(LogTarget v) { return kLogTarget[static_cast<std::size_t>(v)]; }
-
-const std::vector<std::string>& au_names() {
-  static const std::vector<std::string> names{"AU01", "AU02", "AU04", "AU05", "AU06", "AU07", "AU09", "AU10", "AU12",
-                                              "AU14", "AU15", "AU17", "AU20", "AU23", "AU25", "AU26", "AU45"};
-  return names;
-}
-
-std::map<std::string, std::vector<BlendTarget>> default_vmc_au_map() {
-  auto lr = [](const std::string& base, double gain) {
-    return std::vector<BlendTarget>{{base + "Left", gain}, {base + "Right", gain}};
-  };
-  return {
-      {"AU01", {{"browInnerUp", 1.0}}},
-      {"AU02", lr("browOuterUp", 1.0)},
-      {"AU04", lr("browDown", 1.0)},
-      {"AU05", lr("eyeWide", 1.0)},
-      {"AU06", lr("cheekSquint", 1.0)},
-      {"AU07", lr("eyeSquint", 1.0)},
-      {"AU09", lr("noseSneer", 1.0)},
-      {"AU10", lr("mouthUpperUp", 1.0)},
-      {"AU12", lr("mouthSmile", 1.0)},
-      {"AU14", lr("mouthDimple", 1.0)},
-      {"AU15", lr("mouthFrown", 1.0)},
-      {"AU17", {{"mouthShrugLower", 1.0}, {"mouthShrugUpper", 0.3}}},
-      {"AU20", lr("mouthStretch", 1.0)},
-      {"AU23", lr("mouthPress", 0.5)},
-      {"AU25", lr("mouthLowerDown", 0.3)},
-      {"AU26", {{"jawOpen", 1.0}}},
-      {"AU45", lr("eyeBlink", 1.67)},
-  };
-}
+const char* to_string(SourceMode v) { return kSourceMode[static_cast<std::size_t>(v)].c_str(); }
+const char* to_string(LogLevel v) { return kLogLevel[static_cast<std::size_t>(v)].c_str(); }
+const char* to_string(LogTarget v) { return kLogTarget[static_cast<std::size_t>(v)].c_str(); }
 
 DaemonConfig parse_config(const nlohmann::json& doc, const std::string& source) {
   DaemonConfig c;
   try {
     if (!doc.is_object())
-      throw ConfigError("the configuration = " + show_json(doc) + ": must be a JSON object ({...})");
-    ObjectReader root(doc, "");
-    root.read_text("model", c.model, kMaxPath, false);
-    read_inference(root.child("inference"), c.inference);
-    read_smoothing(root.child("smoothing"), c.smoothing);
-    read_source(root.child("source"), c.source);
-    read_http(root.child("http"), c.http);
-    read_ws(root.child("ws"), c.ws);
-    read_udp_out(root.child("udp_out"), c.udp_out);
-    read_udp_in(root.child("udp_in"), c.udp_in);
-    read_greta(root.child("greta"), c.greta);
-    read_vmc(root.child("vmc"), c.vmc);
-    read_csv_out(root.child("csv_out"), c.csv_out);
-    read_outputs(root.child("outputs"), c.outputs);
-    read_log(root.child("log"), c.log);
-    root.finish();
-    cross_check(c);
+      throw ConfigError("the configuration = " + core::show_json(doc) + ": must be a JSON object ({...})");
+    daemon_schema().parse(doc, c);
+    // The token in effect: http.token, or http.token_file's contents.
+    c.http.token = c.token.token.empty() && !c.token.token_file.empty() ? read_token_file("http.token_file", c.token.token_file)
+                                                                        : c.token.token;
   } catch (const ConfigError& e) {
     throw ConfigError(source + ": " + e.what());
   }
@@ -724,21 +360,55 @@ DaemonConfig load_config(const std::string& path) {
   const std::string text = ss.str();
   if (std::all_of(text.begin(), text.end(), [](char ch) { return ch == ' ' || ch == '\t' || ch == '\n' || ch == '\r'; }))
     throw ConfigError(path + ": the file is empty; expected a JSON object (`behaved --print-default-config` prints one)");
-  return parse_config(parse_json(text, path), path);
+  return parse_config(core::parse_json(text, path), path);
 }
 
-nlohmann::json to_json(const DaemonConfig& c) { return nlohmann::json(to_ordered_json(c)); }
+nlohmann::json to_json(const DaemonConfig& c) { return nlohmann::json(daemon_schema().write(c)); }
 
 nlohmann::json to_json_redacted(const DaemonConfig& c) {
   nlohmann::json j = to_json(c);
-  if (!c.http.token.empty()) j["http"]["token"] = "<redacted>";
+  for (const auto& f : daemon_schema().fields())
+    if (f.secret) {
+      nlohmann::json* at = &j;
+      for (const auto& k : f.path) at = &(*at)[k];
+      if (at->is_string() && !at->get<std::string>().empty()) *at = "<redacted>";
+    }
   return j;
 }
 
 std::string default_config_text() {
   std::string out;
-  pretty(to_ordered_json(DaemonConfig{}), 0, out);
+  pretty(daemon_schema().write(DaemonConfig{}), 0, out);
   return out + "\n";
+}
+
+std::string configuration_reference() {
+  std::ostringstream o;
+  o << "# behaved configuration reference\n\n"
+       "<!-- Generated from the option tables (config/, core/stream, net/) by `behaved --print-config-reference`;\n"
+       "     do not edit: the test DaemonConfigDefaults.ReferenceDocumentIsCurrent fails when this file is stale. -->\n\n"
+       "One JSON object; every key is optional and an absent key keeps its default; unknown keys, wrong types\n"
+       "and values out of range are refused with their JSON path (`behaved --check-config FILE`).\n"
+       "`behaved --print-default-config` prints every key at its default (`systemd/behaved.example.json`).\n"
+       "Relative paths are relative to the daemon's working directory.\n";
+  std::string section;
+  const DaemonConfig defaults;
+  for (const auto& k : describe(daemon_schema(), defaults)) {
+    const std::string top = k.path.substr(0, k.path.find('.'));
+    if (top != section) {
+      section = top;
+      o << "\n## `" << section << "`\n\n| key | type | default | allowed | what it does |\n|---|---|---|---|---|\n";
+    }
+    std::string def = k.default_value.dump();
+    if (def.size() > 60) def = "see `behaved --print-default-config`";
+    auto cell = [](std::string s) {
+      std::string out;
+      for (char ch : s) out += ch == '|' ? std::string("\\|") : std::string(1, ch);
+      return out;
+    };
+    o << "| `" << k.path << "` | " << k.type << " | `" << cell(def) << "` | " << cell(k.allowed) << " | " << cell(k.doc) << " |\n";
+  }
+  return o.str();
 }
 
 std::string describe_binds(const DaemonConfig& c) {
@@ -749,16 +419,16 @@ std::string describe_binds(const DaemonConfig& c) {
   };
 
   std::string token = "no token";
-  if (!c.http.token.empty()) token = "token from http.token";
-  else if (!c.http.token_file.empty()) token = "token from " + c.http.token_file;
+  if (!c.token.token.empty()) token = "token from http.token";
+  else if (!c.token.token_file.empty()) token = "token from " + c.token.token_file;
   row("HTTP/WebSocket", "listen tcp " + show_host_port(c.http.bind, c.http.port) + (c.http.port == 0 ? " (ephemeral port)" : "") +
                             ": /v1/frames /v1/ingest /healthz /metrics" +
                             (c.http.web_root.empty() ? "" : " / (viewer from " + c.http.web_root + ")") + ", " + token +
                             (is_loopback_host(c.http.bind) ? "" : exposed));
 
-  if (c.greta.zmq.enabled) {
-    const HostPort z = zmq_host_port(c.greta.zmq.endpoint);
-    row("Greta ZeroMQ", "bind PUB " + c.greta.zmq.endpoint + " (unauthenticated)" + (is_loopback_host(z.host) ? "" : exposed));
+  if (c.greta_zmq.enabled) {
+    const HostPort z = zmq_host_port(c.greta_zmq.endpoint);
+    row("Greta ZeroMQ", "bind PUB " + c.greta_zmq.endpoint + " (unauthenticated)" + (is_loopback_host(z.host) ? "" : exposed));
   } else {
     row("Greta ZeroMQ", "off");
   }
@@ -779,8 +449,8 @@ std::string describe_binds(const DaemonConfig& c) {
   } else {
     row("UDP frames out", "off");
   }
-  row("VMC out", c.vmc.enabled ? "send OSC to " + c.vmc.target + " (" + to_string(c.vmc.blendshape_set) + ")" : "off");
-  row("Greta ASAP", c.greta.asap.enabled ? "connect to " + c.greta.asap.connect : "off");
+  row("VMC out", c.vmc.enabled ? "send OSC to " + c.vmc.target + " (" + std::string(c.vmc.blendshape_set == net::VmcBlendshapeSet::vrm0 ? "vrm0" : "arkit") + ")" : "off");
+  row("Greta ASAP", c.greta_asap.enabled ? "connect to " + c.greta_asap.connect : "off");
   if (!c.csv_out.dir.empty() && (c.csv_out.greta25 || c.csv_out.openface)) {
     std::string kinds = c.csv_out.greta25 ? "greta25" : "";
     if (c.csv_out.openface) kinds += std::string(kinds.empty() ? "" : " + ") + "openface";

@@ -12,15 +12,13 @@
 #include <zmq.hpp>
 
 #include "behave/net/udp_frames.hpp"  // RateLimitedLog
+#include "behave/net/net_schema.hpp"
 #include "paced_sender.hpp"
 
 namespace behave::net {
 
 std::string validate(const GretaZmqConfig& c) {
-  if (c.endpoint.empty() || c.endpoint.find("://") == std::string::npos)
-    return "greta.zmq.endpoint = \"" + c.endpoint + "\": expected transport://address, e.g. tcp://127.0.0.1:5000";
-  if (!(c.header_interval_s >= 0.1 && c.header_interval_s <= 60))
-    return "greta.zmq.header_interval_s = " + std::to_string(c.header_interval_s) + ": must be 0.1-60";
+  if (std::string e = schema_error(greta_zmq_schema(), c); !e.empty()) return e;
   if (c.sndhwm < 1 || c.sndhwm > 100000)
     return "greta.zmq.sndhwm = " + std::to_string(c.sndhwm) + ": must be 1-100000";
   if (!(c.idle_after_s >= 0 && c.idle_after_s <= 10))

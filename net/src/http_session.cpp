@@ -192,6 +192,11 @@ void HttpSession::upgrade(http::request<http::string_body>&& req, const Target& 
     res->set(http::field::retry_after, "5");
     return write(std::move(res));
   }
+  if (ingest && ctx_.opt.max_ingest == 0) {
+    ctx_.refused[kIngestDisabled].fetch_add(1);
+    ctx_.log->info("http {}: WebSocket ingest refused: it is off (ws.max_ingest = 0)", remote_);
+    return write(error(http::status::forbidden, req, "ingest_disabled", "WebSocket ingest is off (ws.max_ingest = 0)", false));
+  }
   auto slot = ctx_.reserve(ingest);
   if (!slot) {
     ctx_.refused[kTooManyClients].fetch_add(1);

@@ -1,5 +1,7 @@
 #include "http_util.hpp"
 
+#include "behave/net/net_schema.hpp"
+
 #include <bit>
 #include <cmath>
 #include <limits>
@@ -23,29 +25,13 @@ std::string check_range(const char* key, double v, double lo, double hi) {
 }  // namespace
 
 std::string HttpServerOptions::validate() const {
-  if (bind.empty()) return "http.bind is empty: must be an IP address such as 127.0.0.1";
-  for (const auto& o : allowed_origins)
-    if (o.empty()) return "ws.allowed_origins contains an empty string";
+  if (std::string e = schema_error(http_server_schema(), *this); !e.empty()) return e;
   const std::string checks[] = {
-      check_range("ws.max_clients", double(max_clients), 1, 4096),
-      check_range("ws.max_ingest", double(max_ingest), 1, 4096),
-      check_range("ws.max_message_bytes", double(max_message_bytes), 16, 64.0 * 1024 * 1024),
-      check_range("ws.max_text_bytes", double(max_text_bytes), 64, 16.0 * 1024 * 1024),
-      check_range("ws.ping_interval_s", ping_interval_s, 0.01, 3600),
-      check_range("ws.dead_after_s", dead_after_s, 0.02, 86400),
-      check_range("ws.ingest_idle_s", ingest_idle_s, 0.01, 86400),
-      check_range("ws.no_stream_close_s", no_stream_close_s, 0.01, 86400),
-      check_range("ws.send_queue", double(send_queue), 1, 100000),
-      check_range("ws.ingest_buffer_s", ingest_buffer_s, 0.01, 3600),
       check_range("http.handshake_timeout_s", handshake_timeout_s, 0.01, 3600),
       check_range("http.shutdown_grace_s", shutdown_grace_s, 0, 60),
-      check_range("http.io_threads", double(io_threads), 1, 64),
   };
   for (const auto& c : checks)
     if (!c.empty()) return c;
-  if (dead_after_s <= ping_interval_s)
-    return "ws.dead_after_s = " + num(dead_after_s) + ": must be greater than ws.ping_interval_s (" +
-           num(ping_interval_s) + ")";
   return {};
 }
 

@@ -16,8 +16,8 @@ std::size_t ingest_code_index(std::string_view code) {
   return kIngestCodes.size() - 1;
 }
 
-constexpr std::array<const char*, kNumRefusals> kRefusalNames = {"too_many_clients", "unauthorized",
-                                                                 "forbidden_origin", "shutdown"};
+constexpr std::array<const char*, kNumRefusals> kRefusalNames = {"too_many_clients", "unauthorized", "forbidden_origin",
+                                                                 "shutdown", "ingest_disabled"};
 
 }  // namespace
 

@@ -44,7 +44,7 @@ inline constexpr std::array<const char*, 13> kIngestCodes = {
     "message_too_large", "internal", "other"};
 
 // behave_ws_refused_total{reason}
-enum Refusal { kTooManyClients, kUnauthorized, kForbiddenOrigin, kShuttingDown, kNumRefusals };
+enum Refusal { kTooManyClients, kUnauthorized, kForbiddenOrigin, kShuttingDown, kIngestDisabled, kNumRefusals };
 
 struct ServerContext;
 

@@ -1,5 +1,7 @@
 #include "behave/net/udp_frames.hpp"
 
+#include "behave/net/net_schema.hpp"
+
 #include <atomic>
 #include <boost/asio/post.hpp>
 #include <boost/asio/steady_timer.hpp>
@@ -92,12 +94,7 @@ std::optional<std::string> RateLimitedLog::pass(const std::string& msg) {
 
 std::string validate(const UdpFrameSinkConfig& c) {
   if (c.targets.empty()) return "udp_out.targets: empty, expected at least one host:port";
-  for (std::size_t i = 0; i < c.targets.size(); ++i) {
-    std::string h;
-    std::uint16_t p = 0;
-    const std::string e = parse_host_port(c.targets[i], h, p);
-    if (!e.empty()) return "udp_out.targets[" + std::to_string(i) + "] = \"" + c.targets[i] + "\": " + e;
-  }
+  if (std::string e = schema_error(udp_out_schema(), c); !e.empty()) return e;
   if (!(c.hello_interval_s >= 0.05 && c.hello_interval_s <= 60))
     return "udp_out.hello_interval_s = " + std::to_string(c.hello_interval_s) + ": must be 0.05-60";
   if (!(c.end_interval_s >= 0 && c.end_interval_s <= 1))

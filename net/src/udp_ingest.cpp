@@ -1,5 +1,7 @@
 #include "behave/net/udp_ingest.hpp"
 
+#include "behave/net/net_schema.hpp"
+
 #include <algorithm>
 #include <atomic>
 #include <bit>
@@ -63,24 +65,7 @@ UdpIngestResult classify_parse_error(const std::string& e) {
   return UdpIngestResult::bad_length;
 }
 
-std::string validate(const UdpIngestConfig& c) {
-  std::string host;
-  std::uint16_t port = 0;
-  if (std::string e = parse_host_port(c.bind, host, port, true); !e.empty())
-    return "udp_in.bind = \"" + c.bind + "\": " + e;
-  boost::system::error_code ec;
-  (void)asio::ip::make_address(host, ec);
-  if (ec) return "udp_in.bind = \"" + c.bind + "\": host must be an IP address";
-  if (!(c.jitter_ms >= 0 && c.jitter_ms <= 1000))
-    return "udp_in.jitter_ms = " + std::to_string(c.jitter_ms) + ": must be 0-1000";
-  if (!(c.max_gap_s >= 0.01 && c.max_gap_s <= 60))
-    return "udp_in.max_gap_s = " + std::to_string(c.max_gap_s) + ": must be 0.01-60";
-  if (!(c.idle_s >= 0.05 && c.idle_s <= 3600))
-    return "udp_in.idle_s = " + std::to_string(c.idle_s) + ": must be 0.05-3600";
-  if (c.max_streams < 1 || c.max_streams > 1024)
-    return "udp_in.max_streams = " + std::to_string(c.max_streams) + ": must be 1-1024";
-  return {};
-}
+std::string validate(const UdpIngestConfig& c) { return schema_error(udp_in_schema(), c); }
 
 // ---------------------------------------------------------------------------------------------
 // Engine

@@ -1,5 +1,7 @@
 #include "behave/net/vmc.hpp"
 
+#include "behave/net/net_schema.hpp"
+
 #include <algorithm>
 #include <atomic>
 #include <bit>
@@ -120,6 +122,16 @@ EyeRotation eye_rotation(const std::array<double, 3>& g, double rx, double ry, d
 
 // ---- Mapping ----
 
+const std::vector<std::string>& vmc_au_names() {
+  static const std::vector<std::string> names = [] {
+    std::vector<std::string> n;
+    for (const auto& ch : core::output_channels())
+      if (ch.group == core::Group::au) n.emplace_back(ch.name.substr(0, ch.name.size() - 2));  // AU01_r → AU01
+    return n;
+  }();
+  return names;
+}
+
 const std::vector<VmcAuTarget>& default_vmc_au_map(VmcBlendshapeSet set) {
   static const std::vector<VmcAuTarget> arkit = [] {
     std::vector<VmcAuTarget> m;
@@ -155,7 +167,7 @@ const std::vector<VmcAuTarget>& default_vmc_au_map(VmcBlendshapeSet set) {
 namespace {
 
 const std::vector<VmcAuTarget>& effective_map(const VmcConfig& c) {
-  return c.au_map.empty() ? default_vmc_au_map(c.blendshape_set) : c.au_map;
+  return c.blendshape_set == VmcBlendshapeSet::arkit ? c.au_map : default_vmc_au_map(c.blendshape_set);
 }
 
 bool valid_shape(const std::string& s) {
@@ -175,26 +187,7 @@ std::string num(double x) { return std::to_string(x); }
 }  // namespace
 
 std::string validate(const VmcConfig& c) {
-  std::string host;
-  std::uint16_t port = 0;
-  if (std::string e = parse_host_port(c.target, host, port); !e.empty())
-    return "vmc.target = \"" + c.target + "\": " + e;
-  const std::pair<const char*, const std::array<float, 3>*> pos[] = {
-      {"Head", &c.head_pos}, {"LeftEye", &c.left_eye_pos}, {"RightEye", &c.right_eye_pos}};
-  for (const auto& [name, p] : pos)
-    for (float x : *p)
-      if (!std::isfinite(x) || std::fabs(x) > 10)
-        return std::string("vmc.bone_pos.") + name + ": " + num(x) + ": must be finite, |x| <= 10 m";
-  for (std::size_t i = 0; i < c.au_map.size(); ++i) {
-    const auto& t = c.au_map[i];
-    const std::string key = "vmc.au_map[" + std::to_string(i) + "]";
-    if (!au_index(t.au)) return key + ".au = \"" + t.au + "\": not one of the 17 output AUs (AU01 … AU45)";
-    if (!valid_shape(t.shape)) return key + ".shape = \"" + t.shape + "\": must be [A-Za-z0-9_]{1,63}";
-    if (!std::isfinite(t.gain) || t.gain < 0 || t.gain > 100)
-      return key + ".gain = " + num(t.gain) + ": must be 0-100";
-  }
-  if (c.max_datagram < 512 || c.max_datagram > 65507)
-    return "vmc.max_datagram = " + std::to_string(c.max_datagram) + ": must be 512-65507";
+  if (std::string e = schema_error(vmc_schema(), c); !e.empty()) return e;
   if (!(c.idle_after_s >= 0 && c.idle_after_s <= 10))
     return "vmc.idle_after_s = " + num(c.idle_after_s) + ": must be 0-10";
   if (!(c.fps >= 1 && c.fps <= 240)) return "vmc.fps = " + num(c.fps) + ": must be 1-240";
@@ -211,9 +204,10 @@ std::vector<OscMessage> vmc_messages(const std::array<float, core::kNumOutputs>&
   out.push_back({"/VMC/Ext/OK", {std::int32_t{1}}});
   out.push_back({"/VMC/Ext/T", {static_cast<float>(t)}});
 
-  auto bone = [&](const char* name, const std::array<float, 3>& p, const Quaternion& q) {
+  auto bone = [&](const char* name, const std::array<double, 3>& p, const Quaternion& q) {
     out.push_back({"/VMC/Ext/Bone/Pos",
-                   {std::string(name), p[0], p[1], p[2], static_cast<float>(q.x), static_cast<float>(q.y),
+                   {std::string(name), static_cast<float>(p[0]), static_cast<float>(p[1]), static_cast<float>(p[2]),
+                    static_cast<float>(q.x), static_cast<float>(q.y),
                     static_cast<float>(q.z), static_cast<float>(q.w)}});
   };
   const EyeRotation right = eye_rotation({cv[0], cv[1], cv[2]}, rx, ry, rz);  // gaze_0: the face's right eye

@@ -290,10 +290,15 @@ TEST(HttpServerUtil, BindFailureNamesAddressAndError) {
     EXPECT_NE(m.find("127.0.0.1:" + std::to_string(a.port())), std::string::npos) << m;
     EXPECT_NE(m.find("in use"), std::string::npos) << m;
   }
+  // An address that is not an IP literal is refused when the server is made, before any bind.
   auto bad = test_options();
   bad.bind = "not-an-ip";
-  HttpServer c(bad, h);
-  EXPECT_THROW(c.start(), std::runtime_error);
+  try {
+    HttpServer c(bad, h);
+    FAIL() << "accepted http.bind = not-an-ip";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("http.bind = \"not-an-ip\""), std::string::npos) << e.what();
+  }
 }
 
 // ---------------------------------------------------------------- HTTP

@@ -135,10 +135,10 @@ TEST(UdpFrames, TargetsAreValidatedNamingTheBadEntry) {
   UdpFrameSinkConfig c;
   EXPECT_EQ(validate(c), "");
   c.targets = {"127.0.0.1:8766", "localhost", "[::1]:9"};
-  EXPECT_NE(validate(c).find("udp_out.targets[1] = \"localhost\": expected host:port"), std::string::npos)
+  EXPECT_NE(validate(c).find("udp_out.targets[1] = \"localhost\": no port; expected host:port"), std::string::npos)
       << validate(c);
   c.targets = {"127.0.0.1:0"};
-  EXPECT_NE(validate(c).find("udp_out.targets[0] = \"127.0.0.1:0\": port 0: must be 1-65535"), std::string::npos)
+  EXPECT_NE(validate(c).find("udp_out.targets[0] = \"127.0.0.1:0\": the port must be 1-65535"), std::string::npos)
       << validate(c);
   c.targets = {"127.0.0.1:70000"};
   EXPECT_NE(validate(c).find("targets[0]"), std::string::npos);

@@ -2,17 +2,15 @@
 
 #include <functional>
 
-#include "behave/config/addresses.hpp"
 #include "behave/core/json_reader.hpp"
 
 using namespace behave::core;
-using namespace behave::config;
 
 namespace {
 std::string error_of(const std::function<void()>& f) {
   try {
     f();
-  } catch (const ConfigError& e) {
+  } catch (const JsonError& e) {
     return e.what();
   }
   return "";

@@ -6,18 +6,21 @@
 #include <unistd.h>
 
 #include <filesystem>
+#include <algorithm>
 #include <fstream>
 #include <functional>
 #include <random>
 #include <sstream>
 
 #include "behave/config/daemon_config.hpp"
+#include "behave/net/addresses.hpp"
 
 #ifndef BEHAVE_SOURCE_DIR
 #error "BEHAVE_SOURCE_DIR must name the repository root"
 #endif
 
 using namespace behave::config;
+using namespace behave::net;
 using behave::core::closest_match;
 using behave::core::parse_json;
 using nlohmann::json;
@@ -94,23 +97,23 @@ TEST(DaemonConfigDefaults, EqualTheDocumentedValues) {
   const DaemonConfig c;
   EXPECT_EQ(c.model, "models/default");
   EXPECT_FALSE(c.uses_rules());
-  EXPECT_EQ(c.inference.stochastic, StochasticMode::none);
+  EXPECT_EQ(c.inference.stochastic, behave::core::Stochastic::none);
   EXPECT_EQ(c.inference.seed, 0u);
-  EXPECT_EQ(c.inference.workers, 1);
-  EXPECT_EQ(c.inference.torch_threads, 1);
-  EXPECT_EQ(c.inference.batch_max, 16);
-  EXPECT_EQ(c.inference.lookahead_ms, 0);
-  EXPECT_EQ(c.inference.lookahead_frames(), 0);
-  EXPECT_EQ(c.inference.hop_frames, 9);
-  EXPECT_EQ(c.inference.weights, StitchWeights::uniform);
+  EXPECT_EQ(c.scheduling.workers, 1);
+  EXPECT_EQ(c.scheduling.torch_threads, 1);
+  EXPECT_EQ(c.scheduling.batch_max, 16);
+  EXPECT_EQ(to_json(c)["inference"]["lookahead_ms"], 0);
+  EXPECT_EQ(c.windows.lookahead_frames, 0);
+  EXPECT_EQ(c.windows.hop_frames, 9);
+  EXPECT_EQ(c.windows.weights, behave::core::WindowOptions::Weights::uniform);
   // core::CausalSmoothing::defaults(): butter2 2.2 / 3.0 / 3.4 / 7.0 Hz, face none; BlinkRule.
-  EXPECT_EQ(c.smoothing.mode, SmoothingMode::causal);
-  EXPECT_EQ(c.smoothing.head.filter, FilterKind::butter2);
+  EXPECT_EQ(c.smoothing.mode, behave::core::CausalSmoothing::Mode::causal);
+  EXPECT_EQ(c.smoothing.head.kind, behave::core::CausalFilterSpec::Kind::butter2);
   EXPECT_EQ(c.smoothing.head.cutoff_hz, 2.2);
   EXPECT_EQ(c.smoothing.gaze.cutoff_hz, 3.0);
   EXPECT_EQ(c.smoothing.eyebrows.cutoff_hz, 3.4);
   EXPECT_EQ(c.smoothing.mouth.cutoff_hz, 7.0);
-  EXPECT_EQ(c.smoothing.face.filter, FilterKind::none);
+  EXPECT_EQ(c.smoothing.face.kind, behave::core::CausalFilterSpec::Kind::none);
   EXPECT_EQ(c.smoothing.head.min_cutoff_hz, 1.0);
   EXPECT_EQ(c.smoothing.head.beta, 0.0);
   EXPECT_EQ(c.smoothing.head.d_cutoff_hz, 1.0);
@@ -118,7 +121,7 @@ TEST(DaemonConfigDefaults, EqualTheDocumentedValues) {
   EXPECT_EQ(c.smoothing.head.order, 2);
   EXPECT_EQ(c.smoothing.head.delay_frames, 3);
   EXPECT_TRUE(c.smoothing.blink.enabled);
-  EXPECT_EQ(c.smoothing.blink.threshold_mode, BlinkThresholdMode::midrange);
+  EXPECT_EQ(c.smoothing.blink.mode, behave::core::BlinkRule::Mode::midrange);
   EXPECT_EQ(c.smoothing.blink.threshold, 1.2);
   EXPECT_EQ(c.smoothing.blink.refractory_frames, 98);
   EXPECT_EQ(c.smoothing.blink.peak, 4.0);
@@ -135,21 +138,22 @@ TEST(DaemonConfigDefaults, EqualTheDocumentedValues) {
   EXPECT_EQ(c.source.fallback_file, "models/samples/libri_sense_and_sensibility.wav");
   EXPECT_EQ(c.http.bind, "127.0.0.1");
   EXPECT_EQ(c.http.port, 8765);
+  EXPECT_EQ(c.token.token, "");
+  EXPECT_EQ(c.token.token_file, "");
   EXPECT_EQ(c.http.token, "");
-  EXPECT_EQ(c.http.token_file, "");
   EXPECT_EQ(c.http.web_root, "web");
   EXPECT_EQ(c.http.io_threads, 1);
-  EXPECT_EQ(c.ws.max_clients, 16);
-  EXPECT_EQ(c.ws.max_ingest, 4);
-  EXPECT_EQ(c.ws.max_message_bytes, 65536);
-  EXPECT_EQ(c.ws.max_text_bytes, 4096);
-  EXPECT_EQ(c.ws.ping_interval_s, 10.0);
-  EXPECT_EQ(c.ws.dead_after_s, 30.0);
-  EXPECT_EQ(c.ws.ingest_idle_s, 10.0);
-  EXPECT_EQ(c.ws.no_stream_close_s, 30.0);
-  EXPECT_EQ(c.ws.send_queue, 60);
-  EXPECT_EQ(c.ws.ingest_buffer_s, 10.0);
-  EXPECT_TRUE(c.ws.allowed_origins.empty());
+  EXPECT_EQ(c.http.max_clients, 16);
+  EXPECT_EQ(c.http.max_ingest, 4);
+  EXPECT_EQ(c.http.max_message_bytes, 65536);
+  EXPECT_EQ(c.http.max_text_bytes, 4096);
+  EXPECT_EQ(c.http.ping_interval_s, 10.0);
+  EXPECT_EQ(c.http.dead_after_s, 30.0);
+  EXPECT_EQ(c.http.ingest_idle_s, 10.0);
+  EXPECT_EQ(c.http.no_stream_close_s, 30.0);
+  EXPECT_EQ(c.http.send_queue, 60);
+  EXPECT_EQ(c.http.ingest_buffer_s, 10.0);
+  EXPECT_TRUE(c.http.allowed_origins.empty());
   EXPECT_FALSE(c.udp_out.enabled);
   EXPECT_EQ(c.udp_out.targets, std::vector<std::string>{"127.0.0.1:8766"});
   EXPECT_FALSE(c.udp_in.enabled);
@@ -158,23 +162,23 @@ TEST(DaemonConfigDefaults, EqualTheDocumentedValues) {
   EXPECT_EQ(c.udp_in.max_gap_s, 1.0);
   EXPECT_EQ(c.udp_in.idle_s, 2.0);
   EXPECT_EQ(c.udp_in.max_streams, 8);
-  EXPECT_TRUE(c.greta.zmq.enabled);
-  EXPECT_EQ(c.greta.zmq.endpoint, "tcp://127.0.0.1:5000");
-  EXPECT_EQ(c.greta.zmq.header_interval_s, 1.0);
-  EXPECT_EQ(c.greta.zmq.au_c, AuCMode::ones);
-  EXPECT_FALSE(c.greta.zmq.invert_gaze_y);
-  EXPECT_FALSE(c.greta.asap.enabled);
-  EXPECT_EQ(c.greta.asap.connect, "127.0.0.1:4000");
-  EXPECT_EQ(c.greta.asap.retry_s, 2.0);
+  EXPECT_TRUE(c.greta_zmq.enabled);
+  EXPECT_EQ(c.greta_zmq.endpoint, "tcp://127.0.0.1:5000");
+  EXPECT_EQ(c.greta_zmq.header_interval_s, 1.0);
+  EXPECT_EQ(c.greta_zmq.au_c, behave::net::GretaAuC::ones);
+  EXPECT_FALSE(c.greta_zmq.invert_gaze_y);
+  EXPECT_FALSE(c.greta_asap.enabled);
+  EXPECT_EQ(c.greta_asap.connect, "127.0.0.1:4000");
+  EXPECT_EQ(c.greta_asap.retry_s, 2.0);
   EXPECT_FALSE(c.vmc.enabled);
   EXPECT_EQ(c.vmc.target, "127.0.0.1:39539");
   EXPECT_TRUE(c.vmc.bundle);
   EXPECT_EQ(c.vmc.max_datagram, 1400);
-  EXPECT_EQ(c.vmc.eyes, VmcEyes::bones);
-  EXPECT_EQ(c.vmc.blendshape_set, BlendshapeSet::arkit);
-  EXPECT_EQ((c.vmc.bone_pos.head), (std::array<double, 3>{0.0, 0.09, 0.0}));
-  EXPECT_EQ((c.vmc.bone_pos.left_eye), (std::array<double, 3>{-0.03, 0.07, 0.05}));
-  EXPECT_EQ((c.vmc.bone_pos.right_eye), (std::array<double, 3>{0.03, 0.07, 0.05}));
+  EXPECT_EQ(c.vmc.eyes, behave::net::VmcEyes::bones);
+  EXPECT_EQ(c.vmc.blendshape_set, behave::net::VmcBlendshapeSet::arkit);
+  EXPECT_EQ((c.vmc.head_pos), (std::array<double, 3>{0.0, 0.09, 0.0}));
+  EXPECT_EQ((c.vmc.left_eye_pos), (std::array<double, 3>{-0.03, 0.07, 0.05}));
+  EXPECT_EQ((c.vmc.right_eye_pos), (std::array<double, 3>{0.03, 0.07, 0.05}));
   EXPECT_EQ(c.csv_out.dir, "");
   EXPECT_FALSE(c.csv_out.greta25);
   EXPECT_FALSE(c.csv_out.openface);
@@ -184,16 +188,25 @@ TEST(DaemonConfigDefaults, EqualTheDocumentedValues) {
 }
 
 TEST(DaemonConfigDefaults, AuMapIsTheProtocolTable) {
-  const auto m = default_vmc_au_map();
-  ASSERT_EQ(m.size(), 17u);
-  for (const auto& au : au_names()) EXPECT_EQ(m.count(au), 1u) << au;
-  EXPECT_EQ(m.at("AU01"), (std::vector<BlendTarget>{{"browInnerUp", 1.0}}));
-  EXPECT_EQ(m.at("AU17"), (std::vector<BlendTarget>{{"mouthShrugLower", 1.0}, {"mouthShrugUpper", 0.3}}));
-  EXPECT_EQ(m.at("AU23"), (std::vector<BlendTarget>{{"mouthPressLeft", 0.5}, {"mouthPressRight", 0.5}}));
-  EXPECT_EQ(m.at("AU25"), (std::vector<BlendTarget>{{"mouthLowerDownLeft", 0.3}, {"mouthLowerDownRight", 0.3}}));
-  EXPECT_EQ(m.at("AU26"), (std::vector<BlendTarget>{{"jawOpen", 1.0}}));
-  EXPECT_EQ(m.at("AU45"), (std::vector<BlendTarget>{{"eyeBlinkLeft", 1.67}, {"eyeBlinkRight", 1.67}}));
-  EXPECT_EQ(m.at("AU12"), (std::vector<BlendTarget>{{"mouthSmileLeft", 1.0}, {"mouthSmileRight", 1.0}}));
+  using behave::net::VmcAuTarget;
+  const auto& table = behave::net::default_vmc_au_map(behave::net::VmcBlendshapeSet::arkit);
+  EXPECT_EQ(DaemonConfig{}.vmc.au_map, table);
+  // The targets of one AU, in order.
+  auto of = [&](const std::string& au) {
+    std::vector<std::pair<std::string, double>> v;
+    for (const VmcAuTarget& t : table)
+      if (t.au == au) v.emplace_back(t.shape, t.gain);
+    return v;
+  };
+  for (const auto& au : behave::net::vmc_au_names()) EXPECT_FALSE(of(au).empty()) << au;
+  using V = std::vector<std::pair<std::string, double>>;
+  EXPECT_EQ(of("AU01"), (V{{"browInnerUp", 1.0}}));
+  EXPECT_EQ(of("AU17"), (V{{"mouthShrugLower", 1.0}, {"mouthShrugUpper", 0.3}}));
+  EXPECT_EQ(of("AU23"), (V{{"mouthPressLeft", 0.5}, {"mouthPressRight", 0.5}}));
+  EXPECT_EQ(of("AU25"), (V{{"mouthLowerDownLeft", 0.3}, {"mouthLowerDownRight", 0.3}}));
+  EXPECT_EQ(of("AU26"), (V{{"jawOpen", 1.0}}));
+  EXPECT_EQ(of("AU45"), (V{{"eyeBlinkLeft", 1.67}, {"eyeBlinkRight", 1.67}}));
+  EXPECT_EQ(of("AU12"), (V{{"mouthSmileLeft", 1.0}, {"mouthSmileRight", 1.0}}));
 }
 
 TEST(DaemonConfigDefaults, EmptyObjectGivesTheDefaults) {
@@ -216,17 +229,29 @@ TEST(DaemonConfigDefaults, ExampleFileEqualsTheDefaults) {
   const std::string path = std::string(BEHAVE_SOURCE_DIR) + "/systemd/behaved.example.json";
   EXPECT_EQ(load_config(path), DaemonConfig{});
   // Byte for byte what `behaved --print-default-config` prints, so the two cannot drift.
-  EXPECT_EQ(read_file(path), default_config_text()) << "regenerate " << path << " from default_config_text()";
+  EXPECT_EQ(read_file(path), default_config_text())
+      << path << " is stale: regenerate it with `build/bin/behaved --print-default-config > systemd/behaved.example.json`";
 }
 
-TEST(DaemonConfigDefaults, EveryKeyIsDocumentedInTheHeader) {
-  const std::string header =
-      read_file(std::string(BEHAVE_SOURCE_DIR) + "/config/include/behave/config/daemon_config.hpp");
-  ASSERT_FALSE(header.empty());
+TEST(DaemonConfigDefaults, EveryKeyIsDocumentedInTheReference) {
+  const std::string ref = configuration_reference();
   for (const auto& p : leaves(to_json(DaemonConfig{}))) {
-    const std::string key = p.substr(p.rfind('/') + 1);
-    EXPECT_CONTAINS(header, key);
+    std::string dotted = p.substr(1);
+    std::replace(dotted.begin(), dotted.end(), '/', '.');
+    EXPECT_CONTAINS(ref, "| `" + dotted + "` |");
   }
+  for (const auto& f : daemon_schema().fields()) {
+    EXPECT_FALSE(f.doc.empty()) << behave::core::schema::join(f.path) << " has no description";
+    EXPECT_FALSE(f.allowed.empty()) << behave::core::schema::join(f.path) << " says nothing of what is allowed";
+  }
+}
+
+// The generated files are current: docs/configuration.md is configuration_reference() and
+// systemd/behaved.example.json is default_config_text() (see ExampleFileEqualsTheDefaults).
+TEST(DaemonConfigDefaults, ReferenceDocumentIsCurrent) {
+  const std::string path = std::string(BEHAVE_SOURCE_DIR) + "/docs/configuration.md";
+  EXPECT_EQ(read_file(path), configuration_reference())
+      << path << " is stale: regenerate it with `build/bin/behaved --print-config-reference > docs/configuration.md`";
 }
 
 // ---- round trip -------------------------------------------------------------------------------
@@ -287,7 +312,7 @@ TEST(DaemonConfigRoundTrip, EveryValueChanged) {
       {"log", {{"level", "debug"}, {"target", "journal"}}},
   };
   json full = changed;
-  for (const auto& au : au_names()) full["vmc"]["au_map"][au] = json::array({{{"shape", "x" + au}, {"gain", 0.25}}});
+  for (const auto& au : behave::net::vmc_au_names()) full["vmc"]["au_map"][au] = json::array({{{"shape", "x" + au}, {"gain", 0.25}}});
   full["vmc"]["au_map"]["AU12"] = json::array({{{"shape", "Fcl_MTH_Joy"}, {"gain", 1.5}}, {{"shape", "smile"}, {"gain", 0.0}}});
   full["vmc"]["au_map"]["AU09"] = json::array();
 
@@ -303,13 +328,15 @@ TEST(DaemonConfigRoundTrip, EveryValueChanged) {
   const DaemonConfig c = parse_config(full, kSrc);
   EXPECT_EQ(to_json(c), full);
   EXPECT_EQ(parse_config(to_json(c), kSrc), c);
-  EXPECT_EQ(c.http.resolved_token, "s3cr3t-Token_1.~+/==");
-  EXPECT_EQ(c.inference.lookahead_frames(), 15);
-  EXPECT_EQ(c.smoothing.gaze.filter, FilterKind::sg_causal);
+  EXPECT_EQ(c.http.token, "s3cr3t-Token_1.~+/==");
+  EXPECT_EQ(c.windows.lookahead_frames, 15);
+  EXPECT_EQ(c.smoothing.gaze.kind, behave::core::CausalFilterSpec::Kind::sg_causal);
   EXPECT_EQ(c.source.mode, SourceMode::file);
   EXPECT_EQ(c.log.target, LogTarget::journal);
-  EXPECT_TRUE(c.vmc.au_map.at("AU09").empty());
-  EXPECT_EQ(c.vmc.au_map.at("AU12").at(0).shape, "Fcl_MTH_Joy");
+  EXPECT_TRUE(std::none_of(c.vmc.au_map.begin(), c.vmc.au_map.end(), [](const auto& t) { return t.au == "AU09"; }));
+  const auto au12 = std::find_if(c.vmc.au_map.begin(), c.vmc.au_map.end(), [](const auto& t) { return t.au == "AU12"; });
+  ASSERT_NE(au12, c.vmc.au_map.end());
+  EXPECT_EQ(au12->shape, "Fcl_MTH_Joy");
 
   // The same through a file.
   const std::string file = tmp.write("behaved.json", to_json(c).dump(2));
@@ -324,12 +351,19 @@ TEST(DaemonConfigRoundTrip, PartialDocumentsAreNormalised) {
   expected["vmc"]["au_map"]["AU26"] = json::array({{{"shape", "A"}, {"gain", 1.0}}});
   EXPECT_EQ(to_json(c), expected);
   // Other AUs keep the table.
-  EXPECT_EQ(c.vmc.au_map.at("AU12"), default_vmc_au_map().at("AU12"));
+  auto au12 = [](const std::vector<behave::net::VmcAuTarget>& m) {
+    std::vector<behave::net::VmcAuTarget> v;
+    for (const auto& t : m)
+      if (t.au == "AU12") v.push_back(t);
+    return v;
+  };
+  EXPECT_EQ(au12(c.vmc.au_map), au12(behave::net::default_vmc_au_map(behave::net::VmcBlendshapeSet::arkit)));
+  EXPECT_EQ(au12(c.vmc.au_map).size(), 2u);
 }
 
 TEST(DaemonConfigRoundTrip, TokenAndRedaction) {
   const DaemonConfig c = parse_config(with("/http/token", "abc.DEF-123"), kSrc);
-  EXPECT_EQ(c.http.resolved_token, "abc.DEF-123");
+  EXPECT_EQ(c.http.token, "abc.DEF-123");
   EXPECT_EQ(to_json(c)["http"]["token"], "abc.DEF-123");
   EXPECT_EQ(parse_config(to_json(c), kSrc), c);
   const std::string logged = to_json_redacted(c).dump();
@@ -344,7 +378,6 @@ TEST(DaemonConfigRoundTrip, ValidBoundaryValues) {
            {"/http/port", 65535},
            {"/http/bind", "0.0.0.0"},
            {"/http/bind", "::"},
-           {"/http/bind", "localhost"},
            {"/ws/max_clients", 1024},
            {"/ws/max_ingest", 0},
            {"/udp_in/bind", "[::1]:0"},
@@ -399,7 +432,7 @@ TEST(DaemonConfigErrors, WrongTypes) {
   EXPECT_EQ(parse_error(with("/ws", 5)), "behaved.json: ws = 5: must be an object");
   EXPECT_EQ(parse_error(with("/ws/send_queue", 1.5)), "behaved.json: ws.send_queue = 1.5: must be an integer 1-10000");
   EXPECT_EQ(parse_error(with("/ws/ping_interval_s", nullptr)),
-            "behaved.json: ws.ping_interval_s = null: must be a number 1 to 3600");
+            "behaved.json: ws.ping_interval_s = null: must be a number 0.05 to 3600");
   EXPECT_EQ(parse_error(with("/model", 7)), "behaved.json: model = 7: must be a string");
   EXPECT_EQ(parse_error(with("/ws/allowed_origins", "https://a.b")),
             "behaved.json: ws.allowed_origins = \"https://a.b\": must be an array of strings");
@@ -472,6 +505,9 @@ TEST(DaemonConfigErrors, BadEndpoints) {
            {"/http/bind", "[::1]", "http.bind = \"[::1]\": write an IPv6 address without brackets here"},
            {"/http/bind", "999.1.1.1", "http.bind = \"999.1.1.1\": \"999.1.1.1\" is not a valid IPv4 address"},
            {"/http/bind", "", "http.bind = \"\": the host is empty"},
+           // The listener binds an address: a host name passed here used to fail only at start-up.
+           {"/http/bind", "localhost", "http.bind = \"localhost\": \"localhost\" is a host name: a listener binds an IP address"},
+           {"/udp_in/bind", "localhost:8767", "udp_in.bind = \"localhost:8767\": \"localhost\" is a host name"},
            {"/ws/allowed_origins", json::array({"https://example.com/"}), "ws.allowed_origins[0] = \"https://example.com/\": no path or trailing '/' allowed"},
            {"/ws/allowed_origins", json::array({"ftp://example.com"}), "ws.allowed_origins[0] = \"ftp://example.com\": the scheme must be http:// or https://"},
            {"/ws/allowed_origins", json::array({"example.com"}), "the scheme must be http:// or https://"},
@@ -528,7 +564,7 @@ TEST(DaemonConfigErrors, TokenRules) {
   const std::string good = tmp.write("good", "  \n");  // leading whitespace only: empty token
   EXPECT_CONTAINS(parse_error(with("/http/token_file", good)), "is empty");
   const std::string ok = tmp.write("ok", "tok==\r\n");
-  EXPECT_EQ(parse_config(with("/http/token_file", ok), kSrc).http.resolved_token, "tok==");
+  EXPECT_EQ(parse_config(with("/http/token_file", ok), kSrc).http.token, "tok==");
 }
 
 TEST(DaemonConfigErrors, CrossFieldChecks) {
@@ -630,7 +666,7 @@ TEST(DaemonConfigAddresses, HostsAndEndpoints) {
   const HostPort hp = split_host_port("[::1]:8766");
   EXPECT_EQ(hp.host, "::1");
   EXPECT_EQ(hp.port, 8766);
-  EXPECT_THROW(split_host_port("nope"), ConfigError);
+  EXPECT_THROW(split_host_port("nope"), std::invalid_argument);
   EXPECT_TRUE(is_loopback_host("127.0.0.1"));
   EXPECT_TRUE(is_loopback_host("127.5.6.7"));
   EXPECT_TRUE(is_loopback_host("::1"));

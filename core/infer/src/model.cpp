@@ -332,6 +332,9 @@ void Model::run(const float* x, int batch, int frames, float* out, const Inferen
   for (int b = 0; b < batch; ++b) denormalise_outputs(out + std::size_t(b) * 28 * frames, frames);
 }
 
+void set_inference_threads(int n) { nets::set_compute_threads(n); }
+int inference_threads() { return torch::get_num_threads(); }
+
 ModelSource::ModelSource(const Model& model, const WindowOptions& window, const InferenceOptions& inference)
     : WindowedSource(model.window_frames(), window, model.normaliser()), model_(model), inference_(inference) {
   if (inference_.stochastic == Stochastic::noise && model.manifest().architecture.kind != ModelKind::cgan)

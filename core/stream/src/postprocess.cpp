@@ -262,15 +262,15 @@ CausalSmoother::CausalSmoother(const CausalSmoothing& s, double fps) : cfg_(s), 
   std::vector<int> own(kNumOutputs, 0);
   for (std::size_t c = 0; c < kNumOutputs; ++c) {
     const SmoothGroup g = smooth_group_of(c);
-    CausalFilterSpec spec;
-    switch (g) {
-      case SmoothGroup::head: spec = s.head; break;
-      case SmoothGroup::gaze: spec = s.gaze; break;
-      case SmoothGroup::eyebrows: spec = s.eyebrows; break;
-      case SmoothGroup::mouth: spec = s.mouth; break;
-      case SmoothGroup::face: spec = s.face; break;
-      case SmoothGroup::blink: spec = CausalFilterSpec{}; break;
-    }
+    CausalFilterSpec spec;  // none
+    if (s.mode == CausalSmoothing::Mode::causal) switch (g) {
+        case SmoothGroup::head: spec = s.head; break;
+        case SmoothGroup::gaze: spec = s.gaze; break;
+        case SmoothGroup::eyebrows: spec = s.eyebrows; break;
+        case SmoothGroup::mouth: spec = s.mouth; break;
+        case SmoothGroup::face: spec = s.face; break;
+        case SmoothGroup::blink: break;
+      }
     filters_[c].spec = spec;
     filters_[c].fps = fps;
     filters_[c].init();

@@ -28,6 +28,7 @@ namespace behave::net {
 enum class GretaAuC { ones, threshold };  // greta.zmq.au_c: all 1, or 1 iff AU_r ≥ 1.0
 
 struct GretaZmqConfig {
+  bool enabled = true;                            // greta.zmq.enabled (the daemon's switch)
   std::string endpoint = "tcp://127.0.0.1:5000";  // greta.zmq.endpoint ("tcp://127.0.0.1:*" in tests)
   double header_interval_s = 1.0;                 // greta.zmq.header_interval_s
   GretaAuC au_c = GretaAuC::ones;                 // greta.zmq.au_c
@@ -36,6 +37,7 @@ struct GretaZmqConfig {
   double idle_after_s = 0.067;  // neutral frames start this long after the last source frame
   double neutral_fps = 30;
   std::size_t queue_frames = 64;
+  bool operator==(const GretaZmqConfig&) const = default;
 };
 
 // "" when valid, else key, value and rule.

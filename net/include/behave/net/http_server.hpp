@@ -26,7 +26,8 @@
 //   behave_ingest_clipped_samples_total           counter  f32 samples beyond ±1 clipped
 //   behave_ws_messages_too_large_total            counter  messages over max_text/max_message_bytes
 //   behave_ws_refused_total{reason="..."}         counter  upgrades refused: too_many_clients,
-//                                                          unauthorized, forbidden_origin, shutdown
+//                                                          unauthorized, forbidden_origin, shutdown,
+//                                                          ingest_disabled (ws.max_ingest = 0: 403)
 #pragma once
 
 #include <cstddef>
@@ -49,7 +50,7 @@ struct HttpServerOptions {
   std::string token;                        // http.token; empty = no token needed
   std::vector<std::string> allowed_origins; // ws.allowed_origins: exact Origin values, e.g. "https://app.example"
   std::size_t max_clients = 16;             // ws.max_clients: WebSocket connections
-  std::size_t max_ingest = 4;               // ws.max_ingest: /v1/ingest connections and open WS ingest streams
+  std::size_t max_ingest = 4;               // ws.max_ingest: /v1/ingest connections and open WS ingest streams; 0 = no ingest
   std::size_t max_message_bytes = 65536;    // ws.max_message_bytes: largest client binary message
   std::size_t max_text_bytes = 4096;        // ws.max_text_bytes: largest client text message
   double ping_interval_s = 10;              // ws.ping_interval_s
@@ -64,8 +65,10 @@ struct HttpServerOptions {
   std::string audio_file;                   // served at GET /v1/audio (the file source's audio); "" → 404
   unsigned io_threads = 1;                  // threads running the io_context
 
-  // "" when valid, else a message naming key, value and range ("ws.max_clients = 0: must be 1-4096").
+  // "" when valid, else a message naming key, value and range ("ws.max_clients = 0: must be 1-1024"),
+  // from the table in net_schema.hpp.
   [[nodiscard]] std::string validate() const;
+  bool operator==(const HttpServerOptions&) const = default;
 };
 
 // A validated `start` message (protocols.md §2.3).

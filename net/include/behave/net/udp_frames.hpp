@@ -62,11 +62,13 @@ bool valid_stream_id(std::string_view id);
 std::string udp_frame_json(const std::string& stream, std::uint64_t epoch, const core::BehaviourFrame& f);
 
 struct UdpFrameSinkConfig {
+  bool enabled = false;                                // udp_out.enabled (the daemon's switch)
   std::vector<std::string> targets{"127.0.0.1:8766"};  // udp_out.targets
   double hello_interval_s = 1.0;                       // hello re-send period
   double end_interval_s = 0.05;                        // spacing of the end repeats
   int end_repeats = 3;
   std::size_t max_datagram = 1200;                     // larger messages are refused (logged, counted)
+  bool operator==(const UdpFrameSinkConfig&) const = default;
 };
 
 // "" when valid, else the key, value and rule, e.g.

@@ -69,11 +69,13 @@ class logger;
 namespace behave::net {
 
 struct UdpIngestConfig {
+  bool enabled = false;                 // udp_in.enabled (the daemon's switch)
   std::string bind = "127.0.0.1:8767";  // udp_in.bind; port 0 picks a free port (tests)
-  double jitter_ms = 40;                // udp_in.jitter_ms
+  int jitter_ms = 40;                   // udp_in.jitter_ms
   double max_gap_s = 1.0;               // udp_in.max_gap_s
   double idle_s = 2.0;                  // udp_in.idle_s
   std::size_t max_streams = 8;          // udp_in.max_streams
+  bool operator==(const UdpIngestConfig&) const = default;
 };
 
 // "" when valid, else key, value and range, e.g. "udp_in.jitter_ms = 5000: must be 0-1000".

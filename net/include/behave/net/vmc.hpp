@@ -75,25 +75,31 @@ enum class VmcBlendshapeSet { arkit, vrm0 };      // vmc.blendshape_set
 
 struct VmcAuTarget {
   std::string au;     // "AU01" … "AU45" (one of the 17 output AUs)
-  std::string shape;  // blendshape name, [A-Za-z0-9_]{1,63}
-  double gain = 1.0;  // w = clamp(gain·AU_r/5, 0, 1)
+  std::string shape;  // blendshape name: printable ASCII without spaces, 1-64 bytes
+  double gain = 1.0;  // w = clamp(gain·AU_r/5, 0, 1); 0-100
+  bool operator==(const VmcAuTarget&) const = default;
 };
 // §6's table (32 ARKit shapes) or the VRM 0.x presets (Blink, A, Joy, Angry, Sorrow).
 const std::vector<VmcAuTarget>& default_vmc_au_map(VmcBlendshapeSet set);
+// The 17 AU names of au_map: AU01 … AU45 (channels.hpp without "_r").
+const std::vector<std::string>& vmc_au_names();
 
 struct VmcConfig {
+  bool enabled = false;                    // vmc.enabled (the daemon's switch)
   std::string target = "127.0.0.1:39539";  // vmc.target
-  std::array<float, 3> head_pos{0.0f, 0.09f, 0.0f};  // vmc.bone_pos.<Bone>, m
-  std::array<float, 3> left_eye_pos{-0.03f, 0.07f, 0.05f};
-  std::array<float, 3> right_eye_pos{0.03f, 0.07f, 0.05f};
+  std::array<double, 3> head_pos{0.0, 0.09, 0.0};  // vmc.bone_pos.<Bone>, m
+  std::array<double, 3> left_eye_pos{-0.03, 0.07, 0.05};
+  std::array<double, 3> right_eye_pos{0.03, 0.07, 0.05};
   VmcEyes eyes = VmcEyes::bones;
   VmcBlendshapeSet blendshape_set = VmcBlendshapeSet::arkit;
-  std::vector<VmcAuTarget> au_map;  // vmc.au_map; empty = default_vmc_au_map(blendshape_set)
+  // vmc.au_map, AU by AU in channel order, with blendshape_set arkit (vrm0 uses its presets).
+  std::vector<VmcAuTarget> au_map = default_vmc_au_map(VmcBlendshapeSet::arkit);
   bool bundle = true;               // vmc.bundle; false = one bare message per datagram
   std::size_t max_datagram = 1400;  // vmc.max_datagram
   double idle_after_s = 0.067;
   double fps = 30;                  // output clock and neutral frame rate
   std::size_t queue_frames = 64;
+  bool operator==(const VmcConfig&) const = default;
 };
 
 // "" when valid, else key, value and rule, e.g. `vmc.au_map[3].au = "AU28": not an output AU`.

@@ -57,6 +57,12 @@ class Model {
   std::unique_ptr<Impl> impl_;
 };
 
+// LibTorch's intra-op threads (one pool for the whole process, shared by every caller of run())
+// and OpenBLAS's: set once at start-up (inference.torch_threads). Throws std::invalid_argument
+// below 1.
+void set_inference_threads(int n);
+int inference_threads();  // what LibTorch reports it uses
+
 // A bundle as a behaviour source for core::Stream: the stream library's stitcher over the model's
 // windows, with the given window and inference options. The Model must outlive it.
 class ModelSource final : public WindowedSource {

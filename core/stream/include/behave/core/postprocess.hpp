@@ -54,6 +54,7 @@ struct BlinkRule {
   double effective_threshold() const {
     return mode == Mode::midrange ? range_min + 0.5 * (range_max - range_min) : threshold;
   }
+  bool operator==(const BlinkRule&) const = default;
 };
 
 // Offline: AU45 over the threshold starts a [2.5, 4, 2.5] blink centred on that frame; the
@@ -76,11 +77,15 @@ struct CausalFilterSpec {
   // Declared group delay in frames at 30 fps: 1/(2π·min_cutoff) s (one_euro at rest),
   // √2/(2π·cutoff) s (butter2), delay_frames (sg_causal), 0 (none).
   double declared_delay_frames(double fps = 30.0) const;
+  bool operator==(const CausalFilterSpec&) const = default;
 };
 
 struct CausalSmoothing {
+  // none: every group unfiltered whatever its spec says (the blink rule still applies if enabled).
+  enum class Mode { causal, none } mode = Mode::causal;
   CausalFilterSpec head, gaze, eyebrows, mouth, face;
   BlinkRule blink;
+  bool operator==(const CausalSmoothing&) const = default;
   // Starting values for the live path (to be tuned against the offline result, §9.3).
   static CausalSmoothing defaults();
 };

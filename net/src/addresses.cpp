@@ -1,13 +1,14 @@
-#include "behave/config/addresses.hpp"
+#include "behave/net/addresses.hpp"
 
 #include <arpa/inet.h>
 #include <netinet/in.h>
 
 #include <algorithm>
 #include <cctype>
+#include <stdexcept>
 #include <string>
 
-namespace behave::config {
+namespace behave::net {
 
 namespace {
 
@@ -89,12 +90,14 @@ std::string check_zmq_tcp_endpoint(const std::string& t) {
   if (t.rfind(scheme, 0) != 0) return "must start with tcp:// (e.g. tcp://127.0.0.1:5000, or tcp://*:5000 for all interfaces)";
   const std::string rest = t.substr(scheme.size());
   if (rest.rfind("*:", 0) == 0) return check_port(rest.substr(2), false);
+  // host:* asks ZeroMQ for an ephemeral port (tests; the bound endpoint is logged).
+  if (rest.size() > 2 && rest.compare(rest.size() - 2, 2, ":*") == 0) return check_host_port(rest.substr(0, rest.size() - 2) + ":1", false);
   return check_host_port(rest, false);
 }
 
 HostPort split_host_port(const std::string& t) {
   const std::string why = check_host_port(t, true);
-  if (!why.empty()) throw ConfigError("\"" + t + "\": " + why);
+  if (!why.empty()) throw std::invalid_argument("\"" + t + "\": " + why);
   HostPort hp;
   const auto colon = t.rfind(':');
   hp.host = t.substr(0, colon);
@@ -117,4 +120,45 @@ bool is_loopback_host(const std::string& host_in) {
   return false;
 }
 
-}  // namespace behave::config
+std::string check_ip(const std::string& h) {
+  if (h.empty()) return "the host is empty";
+  if (h.front() == '[') return "write an IPv6 address without brackets here";
+  in_addr a4{};
+  in6_addr a6{};
+  if (inet_pton(AF_INET, h.c_str(), &a4) == 1 || inet_pton(AF_INET6, h.c_str(), &a6) == 1) return "";
+  const std::string why = check_host(h);
+  if (!why.empty()) return why;
+  return "\"" + h + "\" is a host name: a listener binds an IP address (e.g. 127.0.0.1, ::1, 0.0.0.0, ::)";
+}
+
+std::string check_ip_port(const std::string& t) {
+  const std::string why = check_host_port(t, true);
+  if (!why.empty()) return why;
+  std::string host = t.substr(0, t.rfind(':'));
+  if (!host.empty() && host.front() == '[') host = host.substr(1, host.size() - 2);
+  return check_ip(host);
+}
+
+std::string check_target(const std::string& t) { return check_host_port(t, false); }
+
+std::string check_origin(const std::string& o) {
+  const std::string form = "expected an Origin like https://example.com or http://host:8080 (scheme, host, optional port; no path)";
+  std::string rest;
+  if (o.rfind("http://", 0) == 0) rest = o.substr(7);
+  else if (o.rfind("https://", 0) == 0) rest = o.substr(8);
+  else return "the scheme must be http:// or https://; " + form;
+  if (rest.find('/') != std::string::npos) return "no path or trailing '/' allowed; " + form;
+  if (rest.empty()) return "no host; " + form;
+  // With a port, it is host:port; without, a bare host or [IPv6].
+  const bool bracketed = rest.front() == '[';
+  const auto last_colon = rest.rfind(':');
+  const bool has_port = bracketed ? (rest.find("]:") != std::string::npos) : last_colon != std::string::npos;
+  if (has_port) return check_host_port(rest, false);
+  if (bracketed) {
+    if (rest.back() != ']') return "unclosed '['; " + form;
+    return check_host_port(rest + ":1", false);  // validates the bracketed IPv6 address
+  }
+  return check_host(rest);
+}
+
+}  // namespace behave::net
