@@ -36,7 +36,9 @@
 #include "behave/net/udp_frames.hpp"
 #include "behave/net/udp_ingest.hpp"
 #include "behave/net/vmc.hpp"
+#include "behave/net/bind_error.hpp"
 #include "behave/version.hpp"
+#include "exit_codes.hpp"
 #include "outputs.hpp"
 #include "pipeline.hpp"
 #include "sources.hpp"
@@ -124,9 +126,17 @@ int main(int argc, char** argv) {
   app.set_version_flag("-V,--version", std::string("behaved ") + kVersion + " (git " + kGitRevision + ")");
   app.footer(
       "Watch the frames: open http://127.0.0.1:8765/ (the live viewer) or connect a WebSocket client to "
-      "ws://127.0.0.1:8765/v1/frames.\nExit status: 0 after SIGINT/SIGTERM, 1 on a start-up error (configuration, model, "
-      "bind), 2 on a usage error.");
-  CLI11_PARSE(app, argc, argv);
+      "ws://127.0.0.1:8765/v1/frames.\n" + std::string(daemon::kExitCodesHelp));
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    app.exit(e);
+    return daemon::kExitUsage;
+  }
 
   if (print_default) {
     std::fputs(config::default_config_text().c_str(), stdout);
@@ -146,10 +156,10 @@ int main(int argc, char** argv) {
     try {
       const auto c = config::load_config(check_path);
       std::printf("%s: valid\n%s", check_path.c_str(), config::describe_binds(c).c_str());
-      return 0;
+      return daemon::kExitOk;
     } catch (const config::ConfigError& e) {
       std::fprintf(stderr, "behaved: %s\n", e.what());
-      return 1;
+      return daemon::kExitConfig;
     }
   }
 
@@ -158,7 +168,7 @@ int main(int argc, char** argv) {
     if (!config_path.empty()) cfg = config::load_config(config_path);
   } catch (const config::ConfigError& e) {
     std::fprintf(stderr, "behaved: %s\n", e.what());
-    return 1;
+    return daemon::kExitConfig;
   }
   setup_logging(cfg.log);
   install_signal_handlers();
@@ -191,7 +201,7 @@ int main(int argc, char** argv) {
     }
   } catch (const std::exception& e) {
     spdlog::error("model {}: {}", cfg.model, e.what());
-    return 1;
+    return daemon::kExitModel;
   }
   daemon::Metrics metrics;
   std::unique_ptr<daemon::Pipeline> pipeline;
@@ -199,7 +209,7 @@ int main(int argc, char** argv) {
     pipeline = std::make_unique<daemon::Pipeline>(*source, pipeline_options(cfg), metrics);
   } catch (const std::exception& e) {
     spdlog::error("pipeline: {}", e.what());
-    return 1;
+    return daemon::kExitFailure;
   }
   spdlog::info("latency: announced {:.3f} s = {}", pipeline->latency_s(), pipeline->latency_breakdown());
   spdlog::info("inference: {} worker(s), LibTorch {} thread(s), batches of up to {} windows", cfg.scheduling.workers,
@@ -229,7 +239,7 @@ int main(int argc, char** argv) {
     work.reset();
     io.stop();
     io_thread.join();
-    return 1;
+    return dynamic_cast<const net::BindError*>(&e) ? daemon::kExitBind : daemon::kExitFailure;
   }
   pipeline->start();
   spdlog::info("listening: http://{}:{}/ (viewer), ws://{}:{}/v1/frames, /v1/ingest, /healthz, /metrics", cfg.http.bind,
@@ -272,7 +282,7 @@ int main(int argc, char** argv) {
     work.reset();
     io.stop();
     io_thread.join();
-    return 1;
+    return daemon::kExitAudio;
   }
 
   sd_notify(0, "READY=1");

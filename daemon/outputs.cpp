@@ -24,12 +24,8 @@ void Outputs::start() {
     spdlog::info("udp_out: frames to {} target(s)", cfg_.udp_out.targets.size());
   }
   if (cfg_.greta_zmq.enabled) {
-    try {
-      zmq_ = std::make_unique<net::GretaZmqPublisher>(cfg_.greta_zmq, log);
-      spdlog::info("greta.zmq: PUB on {}", zmq_->endpoint());
-    } catch (const std::exception& e) {
-      throw std::runtime_error(std::string("greta.zmq: ") + e.what());
-    }
+    zmq_ = std::make_unique<net::GretaZmqPublisher>(cfg_.greta_zmq, log);  // throws net::BindError naming the endpoint
+    spdlog::info("greta.zmq: PUB on {}", zmq_->endpoint());
   }
   if (cfg_.greta_asap.enabled) {
     asap_ = std::make_unique<net::GretaAsapClient>(cfg_.greta_asap, log);

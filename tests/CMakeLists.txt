@@ -30,7 +30,8 @@ behave_test(test_features_golden
   LABELS "golden")
 
 behave_test(test_modules_unit
-  SOURCES unit/test_core_channels.cpp unit/test_config_reader.cpp unit/test_daemon_config.cpp unit/test_net_udp_audio.cpp
+  SOURCES unit/test_core_channels.cpp unit/test_config_reader.cpp unit/test_common.cpp unit/test_daemon_config.cpp
+          unit/test_net_udp_audio.cpp
   LIBS behave::behaviour behave::common behave::config behave::net
   LABELS "unit")
 

@@ -12,6 +12,7 @@
 #include <zmq.hpp>
 
 #include "behave/net/udp_frames.hpp"  // RateLimitedLog
+#include "behave/net/bind_error.hpp"
 #include "behave/net/net_schema.hpp"
 #include "paced_sender.hpp"
 
@@ -97,7 +98,7 @@ GretaZmqPublisher::GretaZmqPublisher(const GretaZmqConfig& cfg, std::shared_ptr<
     im.sock.bind(cfg.endpoint);
     im.bound = im.sock.get(zmq::sockopt::last_endpoint);
   } catch (const zmq::error_t& e) {
-    throw std::runtime_error("greta.zmq.endpoint = \"" + cfg.endpoint + "\": cannot bind: " + e.what());
+    throw BindError("greta.zmq.endpoint = \"" + cfg.endpoint + "\": cannot bind: " + e.what());
   }
   im.send_header();
   PacedSender::Config pc;

@@ -10,6 +10,7 @@
 #include <boost/asio/strand.hpp>
 #include <spdlog/logger.h>
 
+#include "behave/net/bind_error.hpp"
 #include "http_session.hpp"
 
 namespace behave::net::detail {
@@ -18,7 +19,7 @@ Listener::Listener(asio::io_context& ioc, ServerContext& ctx, Hub& hub, const tc
     : ioc_(ioc), ctx_(ctx), hub_(hub), acceptor_(asio::make_strand(ioc)), retry_(acceptor_.get_executor()) {
   boost::system::error_code ec;
   const auto fail = [&](const char* what) {
-    throw std::runtime_error(std::string("http: cannot ") + what + " " + endpoint_string(ep) + ": " + ec.message());
+    throw BindError(std::string("http: cannot ") + what + " " + endpoint_string(ep) + ": " + ec.message());
   };
   acceptor_.open(ep.protocol(), ec);
   if (ec) fail("open a socket for");

@@ -1,5 +1,6 @@
 #include "behave/net/udp_ingest.hpp"
 
+#include "behave/net/bind_error.hpp"
 #include "behave/net/net_schema.hpp"
 
 #include <algorithm>
@@ -507,7 +508,7 @@ UdpIngest::UdpIngest(asio::io_context& io, const UdpIngestConfig& cfg, UdpIngest
   boost::system::error_code ec;
   impl_->sock.open(ep.protocol(), ec);
   if (!ec) impl_->sock.bind(ep, ec);
-  if (ec) throw std::runtime_error("udp_in.bind = \"" + cfg.bind + "\": cannot bind: " + ec.message());
+  if (ec) throw BindError("udp_in.bind = \"" + cfg.bind + "\": cannot bind: " + ec.message());
   impl_->bound_port = impl_->sock.local_endpoint().port();
   asio::post(impl_->strand, [self = impl_] {
     if (!self->stopped) self->receive();

@@ -465,16 +465,49 @@ TEST(DaemonE2E, BadConfigurationsAreRefusedAtStartWithThePath) {
   const std::string dir = temp_dir("badcfg");
   std::ofstream(dir + "/a.json") << R"({"ws": {"max_clients": 0}})";
   RunResult r = run_program("behaved", {"--check-config", dir + "/a.json"});
-  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.exit_code, 3) << "the configuration error status (behaved --help)";
   EXPECT_NE(r.err.find("ws.max_clients"), std::string::npos) << r.err;
   r = run_program("behaved", {"--config", dir + "/a.json"});
-  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.exit_code, 3);
   r = run_program("behaved", {"--print-default-config"});
   EXPECT_EQ(r.exit_code, 0);
   EXPECT_TRUE(json::accept(r.out)) << r.out;
   std::ofstream(dir + "/b.json") << r.out;
   r = run_program("behaved", {"--check-config", dir + "/b.json"});
   EXPECT_EQ(r.exit_code, 0) << r.err;
+  fs::remove_all(dir);
+}
+
+// Each kind of start-up failure has its own status (behaved --help, systemd/behaved.service's
+// RestartPreventExitStatus), and the message names what failed.
+TEST(DaemonE2E, StartUpFailuresHaveDistinctExitStatuses) {
+  const std::string dir = temp_dir("exits");
+  Ports p;
+  auto expect_exit = [&](const json& cfg, int status, const std::string& says) {
+    std::ofstream(dir + "/c.json") << cfg.dump();
+    const RunResult r = run_program("behaved", {"--config", dir + "/c.json"}, 60);
+    EXPECT_EQ(r.exit_code, status) << cfg.dump() << "\n" << r.err;
+    EXPECT_NE(r.err.find(says), std::string::npos) << r.err;
+  };
+  EXPECT_EQ(run_program("behaved", {"--no-such-option"}).exit_code, 2);  // usage
+  expect_exit(json::parse(config(p, {{"inference", {{"workers", 0}}}})), 3, "inference.workers = 0");
+  expect_exit(json::parse(config(p, {{"model", dir + "/no-such.behave"}})), 4, "no-such.behave");
+  expect_exit(json::parse(config(p, {{"source", {{"mode", "mic"}, {"mic", {{"device", "no-such-device-xyz"}}}}}})), 5,
+              "no-such-device-xyz");
+  // An address in use: the HTTP port, then the Greta endpoint.
+  boost::asio::io_context io;
+  boost::asio::ip::tcp::acceptor busy(io, {boost::asio::ip::make_address("127.0.0.1"), 0});
+  const auto taken = busy.local_endpoint().port();
+  expect_exit(json::parse(config(p, {{"http", {{"port", taken}}}})), 6, "127.0.0.1:" + std::to_string(taken));
+  expect_exit(json::parse(config(p, {{"greta", {{"zmq", {{"endpoint", "tcp://127.0.0.1:" + std::to_string(taken)}}}}}})), 6,
+              "greta.zmq.endpoint");
+  const std::string help = run_program("behaved", {"--help"}).out;
+  for (const char* s : {"3 a configuration error", "4 a model bundle error", "5 an audio source error", "6 an address cannot be bound"})
+    EXPECT_NE(help.find(s), std::string::npos) << help;
+  // The unit does not restart on what a restart cannot cure: usage, configuration, model.
+  std::ifstream unit(std::string(BEHAVE_SOURCE_DIR) + "/systemd/behaved.service");
+  const std::string text((std::istreambuf_iterator<char>(unit)), std::istreambuf_iterator<char>());
+  EXPECT_NE(text.find("\nRestartPreventExitStatus=2 3 4\n"), std::string::npos);
   fs::remove_all(dir);
 }
 

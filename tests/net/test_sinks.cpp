@@ -23,6 +23,7 @@
 #include <zmq.hpp>
 
 #include "behave/core/formats.hpp"
+#include "behave/net/greta_asap.hpp"
 #include "behave/net/greta_zmq.hpp"
 #include "behave/net/udp_frames.hpp"
 #include "behave/net/vmc.hpp"
@@ -914,4 +915,153 @@ TEST(PacedSender, TaskRunsAtItsPeriod) {
   const int n = tasks.load();
   EXPECT_GE(n, 3);  // 5 due in 0.55 s; a loaded machine (sanitizers, parallel tests) runs some late
   EXPECT_LE(n, 5);  // never more than were due
+}
+
+// ---- Greta ASAP / MODIFF lines (protocols.md §4.3) -----------------------------------------------
+
+namespace {
+
+// Greta's side: a TCP server on loopback that takes one client at a time and collects its lines.
+class LineServer {
+ public:
+  explicit LineServer(std::uint16_t port = 0) {  // 0: an ephemeral port
+    fd_ = ::socket(AF_INET, SOCK_STREAM, 0);
+    int one = 1;
+    ::setsockopt(fd_, SOL_SOCKET, SO_REUSEADDR, &one, sizeof one);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    a.sin_port = htons(port);
+    EXPECT_EQ(::bind(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a), 0) << std::strerror(errno);
+    socklen_t len = sizeof a;
+    ::getsockname(fd_, reinterpret_cast<sockaddr*>(&a), &len);
+    port_ = ntohs(a.sin_port);
+    ::listen(fd_, 1);
+  }
+  ~LineServer() {
+    drop_client();
+    ::close(fd_);
+  }
+  LineServer(const LineServer&) = delete;
+  LineServer& operator=(const LineServer&) = delete;
+  std::uint16_t port() const { return port_; }
+  std::string target() const { return "127.0.0.1:" + std::to_string(port_); }
+  // Accepts the client (within timeout) and reads complete lines until `n` arrived or the deadline.
+  std::vector<std::string> lines(std::size_t n, std::chrono::milliseconds timeout) {
+    const auto until = Clock::now() + timeout;
+    std::vector<std::string> out;
+    while (out.size() < n && Clock::now() < until) {
+      if (client_ < 0) {
+        pollfd p{fd_, POLLIN, 0};
+        if (::poll(&p, 1, 50) == 1) client_ = ::accept(fd_, nullptr, nullptr);
+        continue;
+      }
+      pollfd p{client_, POLLIN, 0};
+      if (::poll(&p, 1, 50) != 1) continue;
+      char b[4096];
+      const ssize_t k = ::recv(client_, b, sizeof b, 0);
+      if (k <= 0) break;
+      buf_.append(b, static_cast<std::size_t>(k));
+      for (std::size_t nl; (nl = buf_.find('\n')) != std::string::npos; buf_.erase(0, nl + 1)) out.push_back(buf_.substr(0, nl));
+    }
+    return out;
+  }
+  void drop_client() {
+    if (client_ >= 0) ::close(client_);
+    client_ = -1;
+    buf_.clear();
+  }
+
+ private:
+  int fd_ = -1, client_ = -1;
+  std::uint16_t port_ = 0;
+  std::string buf_;
+};
+
+std::vector<std::string> fields_of(const std::string& line) {
+  std::vector<std::string> f;
+  std::stringstream ss(line);
+  for (std::string x; std::getline(ss, x, ',');) f.push_back(x);
+  return f;
+}
+
+}  // namespace
+
+TEST(GretaAsap, OneGreta25FpsRowPerLineWithTimestampZero) {
+  LineServer greta;
+  GretaAsapConfig c;
+  c.connect = greta.target();
+  GretaAsapClient client(c);
+  // 2 s of frames at 30 fps, pose_Rx rising: 49 rows at 25 fps centre times (0.020 … 1.980),
+  // each the §4.2 row with its timestamp replaced by 0.000.
+  std::vector<core::BehaviourFrame> frames;
+  for (std::uint64_t k = 0; k < 60; ++k) {
+    auto v = core::neutral_values();
+    v[8] = 0.01f * static_cast<float>(k);
+    frames.push_back({k, v});
+  }
+  std::ostringstream csv;
+  core::write_greta_csv(csv, frames);
+  std::vector<std::string> want;
+  std::stringstream rows(csv.str());
+  std::string line;
+  std::getline(rows, line);  // header
+  while (std::getline(rows, line)) want.push_back("0.000" + line.substr(line.find(',')));
+  // Push once connected (lines queued before the connection are stale and dropped).
+  const auto deadline = Clock::now() + 5s;
+  while (!client.counters().connected && Clock::now() < deadline) {
+    greta.lines(0, 20ms);
+    std::this_thread::sleep_for(5ms);
+  }
+  ASSERT_TRUE(client.counters().connected);
+  for (const auto& f : frames) client.push(f);
+  const auto got = greta.lines(want.size(), 5000ms);
+  ASSERT_EQ(got.size(), want.size());
+  EXPECT_EQ(got, want);
+  for (const auto& l : got) ASSERT_EQ(fields_of(l).size(), 32u) << l;
+  EXPECT_EQ(client.counters().lines, want.size());
+}
+
+TEST(GretaAsap, ConnectsWhenGretaComesUpAndReconnectsAfterALoss) {
+  std::uint16_t port = 0;
+  {
+    LineServer probe;  // a free port, then closed: nothing listens there yet
+    port = probe.port();
+  }
+  GretaAsapConfig c;
+  c.connect = "127.0.0.1:" + std::to_string(port);
+  c.retry_s = 0.2;
+  GretaAsapClient client(c);
+  std::this_thread::sleep_for(300ms);
+  EXPECT_FALSE(client.counters().connected);
+  EXPECT_EQ(client.counters().connects, 0u);
+  LineServer greta(port);  // Greta starts
+  auto push_until_lines = [&](LineServer& server, std::uint64_t& seq) {
+    std::vector<std::string> got;
+    const auto until = Clock::now() + 5s;
+    while (got.empty() && Clock::now() < until) {
+      for (int i = 0; i < 6; ++i) client.push({seq++, core::neutral_values()});
+      got = server.lines(1, 100ms);
+    }
+    return got;
+  };
+  std::uint64_t seq = 0;
+  EXPECT_FALSE(push_until_lines(greta, seq).empty()) << "never connected";
+  EXPECT_EQ(client.counters().connects, 1u);
+  greta.drop_client();  // Greta restarts its reader: the connection is lost
+  EXPECT_FALSE(push_until_lines(greta, seq).empty()) << "did not reconnect";
+  EXPECT_EQ(client.counters().connects, 2u);
+  client.stop();
+}
+
+TEST(GretaAsap, ConfigErrorsNameTheKey) {
+  GretaAsapConfig c;
+  EXPECT_EQ(validate(c), "");
+  c.connect = "nowhere";
+  EXPECT_NE(validate(c).find("greta.asap.connect = \"nowhere\""), std::string::npos) << validate(c);
+  c = {};
+  c.retry_s = 0;
+  EXPECT_NE(validate(c).find("greta.asap.retry_s"), std::string::npos) << validate(c);
+  EXPECT_THROW(GretaAsapClient client(c), std::invalid_argument);
+  EXPECT_EQ(asap_line("0.020,1,2"), "0.000,1,2\n");
 }
