@@ -51,7 +51,7 @@ void unrolled_step_restores(ModelKind kind) {
   sc.kind = kind;
   sc.unroll = 3;
   StepRunner r(sc, g, d, &og, &od);
-  std::mt19937_64 rng(3);
+  Rng rng(3);
   const auto x = torch::rand({4, 27, 120}), y = torch::rand({4, 28, 120});
   r.step(x, y, rng);  // the optimisers now have state to snapshot
   DiscriminatorSnapshot after_step1;
@@ -235,7 +235,7 @@ double eval_std_ratio(double moment_weight, double dropout) {
   sc.kind = ModelKind::ed;
   sc.moment_weight = moment_weight;
   StepRunner r(sc, g, nullptr, &og, nullptr);
-  std::mt19937_64 rng(3);
+  Rng rng(3);
   // Input and targets: independent smooth noise (9-frame moving averages of Gaussian noise).
   auto smooth = [](int b, int c) { return 0.5 + 0.3 * torch::avg_pool1d(torch::randn({b, c, 128}), 9, 1).slice(2, 0, 120); };
   g->train();

@@ -93,14 +93,13 @@ StepRunner::StepRunner(StepConfig cfg, std::shared_ptr<nets::Generator> g, std::
                        torch::optim::Adam* opt_g, torch::optim::Adam* opt_d)
     : cfg_(cfg), g_(std::move(g)), d_(std::move(d)), opt_g_(opt_g), opt_d_(opt_d) {}
 
-torch::Tensor StepRunner::draw_noise(int batch, std::mt19937_64& rng) const {
+torch::Tensor StepRunner::draw_noise(int batch, Rng& rng) const {
   const int nz = g_->noise_size();
   if (nz == 0) return {};
   auto z = torch::empty({batch, nz});
   auto acc = z.accessor<float, 2>();
-  std::normal_distribution<double> nd(0.0, 1.0);
   for (int b = 0; b < batch; ++b)
-    for (int k = 0; k < nz; ++k) acc[b][k] = static_cast<float>(nd(rng));
+    for (int k = 0; k < nz; ++k) acc[b][k] = static_cast<float>(rng.normal());
   return z;
 }
 
@@ -111,7 +110,7 @@ torch::Tensor StepRunner::d_loss(const torch::Tensor& x, const torch::Tensor& y,
          torch::binary_cross_entropy_with_logits(fake_logits, torch::zeros_like(fake_logits));
 }
 
-StepLosses StepRunner::step(const torch::Tensor& x, const torch::Tensor& y, std::mt19937_64& noise) {
+StepLosses StepRunner::step(const torch::Tensor& x, const torch::Tensor& y, Rng& noise) {
   StepLosses out;
   const int batch = static_cast<int>(x.size(0));
   const bool adversarial = cfg_.kind != ModelKind::ed && d_;

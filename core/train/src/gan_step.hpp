@@ -6,10 +6,10 @@
 
 #include <functional>
 #include <memory>
-#include <random>
 #include <string>
 
 #include "behave/core/architecture.hpp"
+#include "behave/core/rng.hpp"
 #include "nets.hpp"
 
 namespace behave::core {
@@ -45,12 +45,12 @@ class StepRunner {
   StepRunner(StepConfig cfg, std::shared_ptr<nets::Generator> g, std::shared_ptr<nets::Discriminator> d,
              torch::optim::Adam* opt_g, torch::optim::Adam* opt_d);
   // x: (B, 27, T) normalised speech; y: (B, 28, T) normalised targets. `noise` draws z.
-  StepLosses step(const torch::Tensor& x, const torch::Tensor& y, std::mt19937_64& noise);
+  StepLosses step(const torch::Tensor& x, const torch::Tensor& y, Rng& noise);
   // Test hook: called right after the persistent D update (step 1 of §6.3).
   std::function<void()> after_d_step;
 
  private:
-  torch::Tensor draw_noise(int batch, std::mt19937_64& rng) const;
+  torch::Tensor draw_noise(int batch, Rng& rng) const;
   torch::Tensor d_loss(const torch::Tensor& x, const torch::Tensor& y, const torch::Tensor& fake);
   StepConfig cfg_;
   std::shared_ptr<nets::Generator> g_;

@@ -7,7 +7,6 @@
 #include <filesystem>
 #include <fstream>
 #include <numeric>
-#include <random>
 #include <set>
 
 #include "behave/core/channels.hpp"
@@ -396,9 +395,9 @@ TrainResult train(const Corpus& corpus, const TrainOptions& options, const Train
   for (int epoch = start_epoch; epoch <= o.epochs; ++epoch) {
     const auto t_epoch = std::chrono::steady_clock::now();
     std::iota(order.begin(), order.end(), std::size_t(0));
-    std::mt19937_64 shuffle_rng(mix_seed(o.seed, std::uint64_t(epoch)));
-    std::shuffle(order.begin(), order.end(), shuffle_rng);
-    std::mt19937_64 noise_rng(mix_seed(o.seed ^ 0x5eedULL, std::uint64_t(epoch)));
+    // rng.hpp: the same order and noise on every standard library (std::shuffle's is not).
+    Rng(mix_seed(o.seed, std::uint64_t(epoch))).shuffle(order.begin(), order.end());
+    Rng noise_rng(mix_seed(o.seed ^ 0x5eedULL, std::uint64_t(epoch)));
     g->train();
     if (d) d->train();
     EpochStats es;
