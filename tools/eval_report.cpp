@@ -143,7 +143,7 @@ std::string curves_svg(const std::vector<CurveSet>& curves, const std::string& f
       Series s{curves[k].name, k == 0 ? "#222" : colour(k), {}, {}, false, Series::Style::line, k == 0 ? 1.0 : 0.85};
       const auto& q = curves[k].seq;
       for (std::size_t t = 0; t < q.y.size(); ++t) {
-        s.x.push_back(static_cast<double>(t) / 30.0);
+        s.x.push_back(static_cast<double>(t) / double(core::kFps));
         s.y.push_back(q.is_valid(t) ? q.y[t][*idx] : std::nan(""));
       }
       pa.series.push_back(std::move(s));

@@ -88,7 +88,7 @@ core::BehaviourTrack read_track(const std::string& path, const std::string& what
                           " is NaN or infinite (OpenFace writes finite numbers; fix or remove the row)");
   if (t.y.size() < static_cast<std::size_t>(core::kWindowFrames))
     throw EvaluationError(what + ": " + path + " has " + std::to_string(t.y.size()) + " frames (" +
-                          std::to_string(static_cast<double>(t.y.size()) / 30.0).substr(0, 5) +
+                          std::to_string(static_cast<double>(t.y.size()) / double(core::kFps)).substr(0, 5) +
                           " s), shorter than one 120-frame window (4 s)");
   const auto valid = static_cast<std::size_t>(std::count(t.valid.begin(), t.valid.end(), 1));
   if (valid == 0)
@@ -154,7 +154,7 @@ ev::GeneratedSet read_generated(ev::Inputs& in, const std::string& label, const 
     used.insert(gp);
     const core::BehaviourTrack t = read_track(gp, "--generated");
     const std::size_t nr = in.real[i].y.size(), ng = t.y.size();
-    const double diff_s = std::abs(static_cast<double>(nr) - static_cast<double>(ng)) / 30.0;
+    const double diff_s = std::abs(static_cast<double>(nr) - static_cast<double>(ng)) / double(core::kFps);
     if (diff_s > 0.5)
       throw EvaluationError("--generated " + gp + ": " + std::to_string(ng) + " frames, but the real file " +
                             in.real_paths[i] + " has " + std::to_string(nr) +
@@ -195,7 +195,7 @@ ev::Inputs read_inputs(const EvaluateArgs& a, const std::function<void(const std
       in.audio_paths.push_back(ap);
       in.loudness.push_back(loudness_of(ap));
       const double d =
-          std::abs(static_cast<double>(in.loudness.back().size()) - static_cast<double>(in.real[i].y.size())) / 30.0;
+          std::abs(static_cast<double>(in.loudness.back().size()) - static_cast<double>(in.real[i].y.size())) / double(core::kFps);
       if (d > 0.5)
         throw EvaluationError("--audio " + ap + " gives " + std::to_string(in.loudness.back().size()) + " frames but " +
                               in.real_paths[i] + " has " + std::to_string(in.real[i].y.size()) +

@@ -1,5 +1,6 @@
 #include "http_util.hpp"
 
+#include "behave/core/json_reader.hpp"
 #include "behave/net/net_schema.hpp"
 
 #include <bit>
@@ -220,11 +221,11 @@ std::string_view content_type_for(std::string_view path) {
 IngestText parse_ingest_text(std::string_view text, std::uint64_t session) {
   IngestText r;
   nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(text.begin(), text.end());
-  } catch (const nlohmann::json::parse_error& e) {
+  try {  // the project's strict reader: a syntax error, a repeated key or a number that overflows
+    j = core::parse_json(std::string(text), "message");
+  } catch (const core::JsonError& e) {
     r.kind = IngestText::kBadJson;
-    r.error = "invalid JSON at byte " + std::to_string(e.byte);
+    r.error = e.what();
     return r;
   }
   if (!j.is_object()) {

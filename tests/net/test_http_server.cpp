@@ -724,6 +724,12 @@ TEST(HttpServerIngest, EveryErrorOfTheTable) {
   expect_error(c, "bad_json");
   ASSERT_TRUE(c.send_text("[1,2]"));
   expect_error(c, "bad_json");
+  // The strict reader: a number that overflows a double and a repeated key are bad JSON too (the
+  // overflow used to escape the parser and leave the session without a reply).
+  ASSERT_TRUE(c.send_text(R"({"type":"start","format":"s16le","sample_rate":1e400})"));
+  EXPECT_NE(expect_error(c, "bad_json").value("message", "").find("number overflow"), std::string::npos);
+  ASSERT_TRUE(c.send_text(R"({"type":"start","type":"stop"})"));
+  EXPECT_NE(expect_error(c, "bad_json").value("message", "").find("duplicate key"), std::string::npos);
   ASSERT_TRUE(c.send_text(R"({"type":"dance"})"));
   expect_error(c, "unknown_type");
   ASSERT_TRUE(c.send_text(R"({"sample_rate":16000})"));

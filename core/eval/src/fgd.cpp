@@ -9,6 +9,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "behave/core/json_reader.hpp"
 #include "behave/core/manifest.hpp"
 #include "bundle_io.hpp"
 
@@ -164,13 +165,12 @@ std::string FgdEncoder::save(const std::string& dir) const {
 FgdEncoder FgdEncoder::load(const std::string& dir) {
   const std::string meta_path = (fs::path(dir) / "fgd.json").string();
   const std::string weights = (fs::path(dir) / "autoencoder.pt").string();
-  std::ifstream f(meta_path);
-  if (!f) throw BundleError(meta_path + ": cannot be opened (an FGD encoder directory has fgd.json and autoencoder.pt)");
+  if (!std::ifstream(meta_path)) throw BundleError(meta_path + ": cannot be opened (an FGD encoder directory has fgd.json and autoencoder.pt)");
   nlohmann::json j;
   try {
-    j = nlohmann::json::parse(f);
-  } catch (const nlohmann::json::exception& e) {
-    throw BundleError(meta_path + ": not valid JSON: " + e.what());
+    j = parse_json_file(meta_path);
+  } catch (const JsonError& e) {
+    throw BundleError(std::string(e.what()) + " (not valid JSON)");
   }
   auto impl = std::make_unique<Impl>();
   try {

@@ -241,7 +241,7 @@ std::string end_json(const EndInfo& e) {
 void write_jsonl(std::ostream& os, const std::vector<BehaviourFrame>& frames, const HelloInfo& hello,
                  const EndInfo& end) {
   HelloInfo h = hello;
-  h.fps = 30;
+  h.fps = kFps;
   EndInfo e = end;
   e.frames = frames.size();
   std::string out = hello_json(h) + '\n';

@@ -12,6 +12,7 @@
 #include "behave/core/model.hpp"
 #include "bundle_io.hpp"
 #include "nets.hpp"
+#include "behave/core/json_reader.hpp"
 #include "behave/core/rng.hpp"
 
 namespace behave::core {
@@ -172,10 +173,9 @@ std::shared_ptr<nets::Generator> load_generator(const std::string& dir, const Ma
   if (fs::exists(st_file)) {
     nlohmann::json st;
     try {
-      std::ifstream f(st_file);
-      st = nlohmann::json::parse(f);
-    } catch (const nlohmann::json::exception& e) {
-      throw BundleError(st_file.string() + ": invalid JSON: " + e.what());
+      st = parse_json_file(st_file.string());
+    } catch (const JsonError& e) {
+      throw BundleError(e.what());
     }
     if (!st.is_object() || !st.contains("output") || !st["output"].is_array() || !st.contains("frames") ||
         !st["frames"].is_number_integer())

@@ -179,7 +179,7 @@ CausalSmoothing CausalSmoothing::defaults() {
 
 struct CausalSmoother::ChannelFilter {
   CausalFilterSpec spec;
-  double fps = 30.0;
+  double fps = kFps;
   bool started = false;
   // one_euro
   double x_hat = 0, dx_hat = 0, x_prev = 0;

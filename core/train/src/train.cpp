@@ -16,6 +16,7 @@
 #include "bundle_io.hpp"
 #include "gan_step.hpp"
 #include "nets.hpp"
+#include "behave/core/json_reader.hpp"
 #include "behave/core/rng.hpp"
 
 namespace behave::core {
@@ -267,7 +268,7 @@ TrainResult train(const Corpus& corpus, const TrainOptions& options, const Train
   if (options.calibrate_spread && corpus.val.empty())
     throw CorpusError("spread calibration needs a validation split, and the corpus has none");
   const TrainOptions o = resolve_train_options(options, static_cast<std::int64_t>(corpus.train.size()));
-  const int T = 120;
+  const int T = kWindowFrames;
 
   nets::set_compute_threads(std::max(1, o.threads));
   torch::manual_seed(o.seed);
@@ -344,9 +345,8 @@ TrainResult train(const Corpus& corpus, const TrainOptions& options, const Train
       throw std::runtime_error(ck.state().string() + ": no checkpoint to resume from");
     nlohmann::json st;
     try {
-      std::ifstream f(ck.state());
-      st = nlohmann::json::parse(f);
-    } catch (const nlohmann::json::exception& e) {
+      st = parse_json_file(ck.state().string());
+    } catch (const JsonError& e) {
       throw std::runtime_error(ck.state().string() + ": damaged checkpoint: " + e.what());
     }
     if (st.value("options", nlohmann::json()) != fingerprint)

@@ -6,6 +6,8 @@
 #include <cstdint>
 #include <string>
 
+#include "behave/core/behaviour.hpp"
+
 namespace behave::core {
 
 enum class ModelKind { aed, ed, cgan };
@@ -30,7 +32,7 @@ struct Architecture {
   // CGAN (m1).
   int noise_size = 10;
   int hidden_size = 64;
-  int window_frames = 120;  // needed by disc_head "time_linear" only
+  int window_frames = kWindowFrames;  // needed by disc_head "time_linear" only
 
   int outputs() const { return gaze + head + au; }
 };

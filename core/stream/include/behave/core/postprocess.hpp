@@ -76,7 +76,7 @@ struct CausalFilterSpec {
   int window = 11, order = 2, delay_frames = 3;                // sg_causal
   // Declared group delay in frames at 30 fps: 1/(2π·min_cutoff) s (one_euro at rest),
   // √2/(2π·cutoff) s (butter2), delay_frames (sg_causal), 0 (none).
-  double declared_delay_frames(double fps = 30.0) const;
+  double declared_delay_frames(double fps = kFps) const;
   bool operator==(const CausalFilterSpec&) const = default;
 };
 
@@ -95,7 +95,7 @@ struct CausalSmoothing {
 // together; push() returns the frame `delay_frames()` behind the newest, once there is one.
 class CausalSmoother {
  public:
-  explicit CausalSmoother(const CausalSmoothing& s, double fps = 30.0);
+  explicit CausalSmoother(const CausalSmoothing& s, double fps = kFps);
   ~CausalSmoother();
   CausalSmoother(CausalSmoother&&) noexcept;
   CausalSmoother& operator=(CausalSmoother&&) noexcept;

@@ -25,7 +25,7 @@ class CorpusError : public std::runtime_error {
 };
 
 struct CorpusOptions {
-  int window_frames = 120;
+  int window_frames = kWindowFrames;
   int hop_frames = 9;                // train_hop_frames
   double min_confidence = 0.8;
   int max_invalid_frames_per_window = 0;
