@@ -340,6 +340,11 @@ ModelSource::ModelSource(const Model& model, const WindowOptions& window, const 
   if (inference_.stochastic == Stochastic::noise && model.manifest().architecture.kind != ModelKind::cgan)
     throw std::invalid_argument("stochastic noise needs a CGAN bundle; " + model.directory() + " is " +
                                 architecture_name(model.manifest().architecture.kind));
+  // A bundle trained without dropout has no dropout to turn on: its dropout mode would silently be
+  // its eval mode.
+  if (inference_.stochastic == Stochastic::dropout && !(model.manifest().architecture.dropout > 0.0))
+    throw std::invalid_argument("stochastic dropout needs a bundle trained with dropout; " + model.directory() +
+                                " has architecture.dropout 0 (dropout mode would be eval mode)");
 }
 
 void ModelSource::run_windows(const float* x, int batch, float* y, const std::uint64_t* window_index) const {
