@@ -83,6 +83,16 @@ behave_test(test_e2e
 target_include_directories(test_e2e PRIVATE net)
 add_dependencies(test_e2e behaved)
 
+# The keys only behaved reads, on the real daemon: a few runs with many keys changed at once,
+# compared with a run at the defaults. One process for the whole file, so that each run happens once.
+add_executable(test_config_effects_e2e e2e/test_config_effects_e2e.cpp)
+target_link_libraries(test_config_effects_e2e PRIVATE behave_test_support GTest::gtest_main behave_ws_client behave::net
+                      behave::features nlohmann_json::nlohmann_json PkgConfig::ZMQ Boost::boost)
+target_include_directories(test_config_effects_e2e PRIVATE net)
+add_dependencies(test_config_effects_e2e behaved)
+add_test(NAME e2e.ConfigEffects COMMAND test_config_effects_e2e)
+set_tests_properties(e2e.ConfigEffects PROPERTIES LABELS "e2e" TIMEOUT 600)
+
 # Wire protocols on loopback: UDP frames and audio ingest, Greta's ZeroMQ stream, VMC/OSC.
 behave_test(test_net
   SOURCES net/test_sinks.cpp net/test_udp_ingest.cpp
