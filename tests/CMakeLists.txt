@@ -45,6 +45,16 @@ behave_test(test_stream
   LIBS behave::stream behave::rules
   LABELS "unit")
 
+# Every configuration key has an effect: a registry {key -> check} run against the modules that
+# consume the keys (the stream library, the bundle, the network modules); the daemon-only keys are
+# checked by test_config_effects_e2e. Fails when a key of daemon_schema() has no entry.
+behave_test(test_config_effects
+  SOURCES unit/test_config_effects.cpp
+  LIBS behave_ws_client behave::config behave::stream behave::infer behave::net nlohmann_json::nlohmann_json spdlog::spdlog
+       Boost::boost
+  LABELS "unit")
+target_include_directories(test_config_effects PRIVATE net)
+
 # Networks, bundles and training: the translation units that include LibTorch.
 behave_test(test_core_nn
   SOURCES unit/test_nets.cpp unit/test_bundle.cpp unit/test_generate.cpp unit/test_fgd.cpp
