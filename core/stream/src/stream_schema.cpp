@@ -40,8 +40,8 @@ const Schema<InferenceOptions>& inference_schema() {
   static const Schema<InferenceOptions> s = [] {
     Schema<InferenceOptions> t;
     t.add(choice<InferenceOptions>({"stochastic"}, &InferenceOptions::stochastic, stochastic_names(),
-                                   "none: eval mode, deterministic; dropout: the Dropout layers on; noise: the CGAN's z (a "
-                                   "cgan_conv bundle only)"));
+                                   "none: eval mode, deterministic; dropout: the Dropout layers on (a bundle trained with dropout "
+                                   "only); noise: the CGAN's z (a cgan_conv bundle only)"));
     t.add(integer<InferenceOptions>({"seed"}, &InferenceOptions::seed, 0, std::numeric_limits<std::int64_t>::max(),
                                     "RNG seed of the stochastic modes, reseeded with (seed, window index) per window; the rules "
                                     "teacher's seed (0 means 1 there)"));
