@@ -46,6 +46,16 @@ behave_test(test_stream
   LIBS behave::stream behave::rules
   LABELS "unit")
 
+# Every configuration key has an effect: a registry {key -> check} run against the modules that
+# consume the keys (the stream library, the bundle, the network modules); the daemon-only keys are
+# checked by test_config_effects_e2e. Fails when a key of daemon_schema() has no entry.
+behave_test(test_config_effects
+  SOURCES unit/test_config_effects.cpp
+  LIBS behave_ws_client behave::config behave::stream behave::infer behave::net nlohmann_json::nlohmann_json spdlog::spdlog
+       Boost::boost
+  LABELS "unit")
+target_include_directories(test_config_effects PRIVATE net)
+
 # Networks, bundles and training: the translation units that include LibTorch.
 behave_test(test_core_nn
   SOURCES unit/test_nets.cpp unit/test_bundle.cpp unit/test_generate.cpp unit/test_fgd.cpp
@@ -83,6 +93,16 @@ behave_test(test_e2e
   LABELS "e2e")
 target_include_directories(test_e2e PRIVATE net)
 add_dependencies(test_e2e behaved)
+
+# The keys only behaved reads, on the real daemon: a few runs with many keys changed at once,
+# compared with a run at the defaults. One process for the whole file, so that each run happens once.
+add_executable(test_config_effects_e2e e2e/test_config_effects_e2e.cpp)
+target_link_libraries(test_config_effects_e2e PRIVATE behave_test_support GTest::gtest_main behave_ws_client behave::net
+                      behave::features nlohmann_json::nlohmann_json PkgConfig::ZMQ Boost::boost)
+target_include_directories(test_config_effects_e2e PRIVATE net)
+add_dependencies(test_config_effects_e2e behaved)
+add_test(NAME e2e.ConfigEffects COMMAND test_config_effects_e2e)
+set_tests_properties(e2e.ConfigEffects PROPERTIES LABELS "e2e" TIMEOUT 600)
 
 # Wire protocols on loopback: UDP frames and audio ingest, Greta's ZeroMQ stream, VMC/OSC.
 behave_test(test_net
