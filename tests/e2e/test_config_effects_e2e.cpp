@@ -568,7 +568,7 @@ TEST(ConfigEffectsE2E, BatchAndFallbackKeys) {
 }
 
 // No audio device here: the microphone cannot be opened whatever the keys say. What is real: with
-// source.mode mic behaved exits at start, and the message names the device it looked for.
+// source.mode mic behaved exits at start with the audio source status, and the message names the device it looked for.
 TEST(ConfigEffectsE2E, MicrophoneKeysWithoutADevice) {
   const std::string dir = temp_dir("effects_mic");
   auto start = [&](const json& mic) {
@@ -580,8 +580,8 @@ TEST(ConfigEffectsE2E, MicrophoneKeysWithoutADevice) {
     return run_program("behaved", {"--config", dir + "/mic.json"}, 60);
   };
   const RunResult a = start(json::object()), b = start({{"device", "behave-no-such-device"}});
-  EXPECT_EQ(a.exit_code, 1) << a.err;
-  EXPECT_EQ(b.exit_code, 1) << b.err;
+  EXPECT_EQ(a.exit_code, 5) << a.err;  // the audio source status (behaved --help)
+  EXPECT_EQ(b.exit_code, 5) << b.err;
   expect_effect("/source/mic/device",
                 a.err.find("no default input device") != std::string::npos &&
                     b.err.find("no input device matches \"behave-no-such-device\"") != std::string::npos,
