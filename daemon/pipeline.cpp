@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <deque>
+#include <map>
 #include <optional>
 
 #include <spdlog/spdlog.h>
@@ -384,11 +385,15 @@ void Pipeline::collect(Stream& s) {
 }
 
 void Pipeline::release_loop() {
+  // Frames due within this much of now go out together: at most one wake-up per slack for any
+  // number of streams, an error far below a frame's 33 ms.
+  constexpr auto kSlack = std::chrono::milliseconds(1);
   std::uint64_t seen = 0;
   std::vector<std::pair<Stream*, OutFrame>> due;
   std::vector<Stream*> finished;
+  std::vector<StreamPtr> snap;
+  std::map<std::string, double> sent_by_source;
   for (;;) {
-    std::vector<StreamPtr> snap;
     {
       std::lock_guard<std::mutex> l(mu_);
       if (!running_) return;
@@ -405,7 +410,7 @@ void Pipeline::release_loop() {
       std::lock_guard<std::mutex> l(s.mu);
       while (!s.waiting.empty()) {
         const auto t = s.due(s.waiting.front().frame.seq, latency_s_);
-        if (!s.release_now && t > now) {
+        if (!s.release_now && t > now + kSlack) {
           next = std::min(next, t);
           break;
         }
@@ -414,14 +419,14 @@ void Pipeline::release_loop() {
       }
       if (s.waiting.empty() && s.computed_all) finished.push_back(&s);
     }
-    for (std::size_t i = 0; i < due.size();) {
-      Stream* s = due[i].first;
-      std::size_t n = 0;
-      for (; i < due.size() && due[i].first == s; ++i, ++n)
-        for (Sink* k : sinks_) k->frame(s->info, due[i].second);
-      s->released += n;
-      metrics_.add("behave_frames_total", "source=\"" + s->info.source + "\"", static_cast<double>(n), "Frames sent");
+    sent_by_source.clear();
+    for (auto& [s, f] : due) {
+      for (Sink* k : sinks_) k->frame(s->info, f);
+      ++s->released;
+      sent_by_source[s->info.source] += 1;
     }
+    for (const auto& [source, n] : sent_by_source)
+      metrics_.add("behave_frames_total", "source=\"" + source + "\"", n, "Frames sent");
     for (Stream* s : finished) emit_end(*s);
     std::unique_lock<std::mutex> l(mu_);
     release_cv_.wait_until(l, next, [&] { return release_seq_ != seen || !running_; });
