@@ -308,19 +308,8 @@ std::vector<core::BehaviourVec> stitch(const core::BehaviourSource& src, const s
   auto s = src.open();
   for (const auto& f : feats) s->push(f);
   s->finish();
+  core::run_due_windows(*s, src, 4);
   std::vector<core::BehaviourVec> out;
-  std::vector<float> x, y;
-  std::vector<std::uint64_t> idx;
-  for (;;) {
-    x.clear();
-    idx.clear();
-    std::uint64_t j = 0;
-    while (idx.size() < 4 && s->next_window(x, j)) idx.push_back(j);
-    if (idx.empty()) break;
-    y.resize(idx.size() * core::kNumOutputs * std::size_t(src.window_frames()));
-    src.run_windows(x.data(), static_cast<int>(idx.size()), y.data(), idx.data());
-    for (std::size_t b = 0; b < idx.size(); ++b) s->accept(idx[b], y.data() + b * core::kNumOutputs * std::size_t(src.window_frames()));
-  }
   s->pull(out);
   return out;
 }

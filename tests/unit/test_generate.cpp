@@ -71,18 +71,7 @@ std::vector<BehaviourVec> generate_sequence(const Model& m, const std::vector<Fe
   auto s = src.open();
   for (const auto& f : feats) s->push(f);
   s->finish();
-  std::vector<float> x, y;
-  std::vector<std::uint64_t> idx;
-  for (;;) {
-    x.clear();
-    idx.clear();
-    std::uint64_t j = 0;
-    while (static_cast<int>(idx.size()) < batch && s->next_window(x, j)) idx.push_back(j);
-    if (idx.empty()) break;
-    y.resize(idx.size() * 28 * 120);
-    src.run_windows(x.data(), static_cast<int>(idx.size()), y.data(), idx.data());
-    for (std::size_t b = 0; b < idx.size(); ++b) s->accept(idx[b], y.data() + b * 28 * 120);
-  }
+  run_due_windows(*s, src, batch);
   std::vector<BehaviourVec> out;
   s->pull(out);
   EXPECT_TRUE(s->done());

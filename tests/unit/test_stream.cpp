@@ -89,18 +89,7 @@ std::vector<BehaviourVec> stitch_all(const BehaviourSource& src, const std::vect
   for (const auto& f : feats) s->push(f);
   s->finish();
   std::vector<BehaviourVec> out;
-  std::vector<float> x, y;
-  std::vector<std::uint64_t> idx;
-  for (;;) {
-    x.clear();
-    idx.clear();
-    std::uint64_t j = 0;
-    while (static_cast<int>(idx.size()) < batch && s->next_window(x, j)) idx.push_back(j);
-    if (idx.empty()) break;
-    y.resize(idx.size() * kNumOutputs * T);
-    src.run_windows(x.data(), static_cast<int>(idx.size()), y.data(), idx.data());
-    for (std::size_t b = 0; b < idx.size(); ++b) s->accept(idx[b], y.data() + b * kNumOutputs * T);
-  }
+  run_due_windows(*s, src, batch, [&](std::size_t) { s->pull(out); });
   s->pull(out);
   EXPECT_TRUE(s->done());
   return out;

@@ -181,23 +181,12 @@ std::vector<BehaviourFrame> run_offline(const BehaviourSource& source, const Str
     const auto n = static_cast<std::int64_t>(samples.size() * static_cast<std::uint64_t>(kFps) / rate);
     const std::int64_t H = source.hop_frames(), L = source.lookahead_frames();
     const std::int64_t total = n == 0 ? 0 : std::max<std::int64_t>(0, (n - 1 + L - (H - 1) + H - 1) / H) + 1;
-    std::vector<float> x, y;
-    std::vector<std::uint64_t> idx;
     std::int64_t done = 0;
-    for (;;) {
-      x.clear();
-      idx.clear();
-      std::uint64_t j = 0;
-      while (static_cast<int>(idx.size()) < batch && s.next_window(x, j)) idx.push_back(j);
-      if (idx.empty()) break;
-      const int nb = static_cast<int>(idx.size());
-      y.resize(static_cast<std::size_t>(nb) * kNumOutputs * static_cast<std::size_t>(T));
-      source.run_windows(x.data(), nb, y.data(), idx.data());
-      for (int b = 0; b < nb; ++b) s.accept(idx[std::size_t(b)], y.data() + std::size_t(b) * kNumOutputs * std::size_t(T));
+    run_due_windows(s, source, batch, [&](std::size_t nb) {
       s.pull(out);
-      done += nb;
+      done += static_cast<std::int64_t>(nb);
       if (progress && total > 0) progress(std::min(1.0, double(done) / double(total)));
-    }
+    });
   }
   s.pull(out);
   if (!s.done()) throw std::logic_error("run_offline: the stream did not finish");

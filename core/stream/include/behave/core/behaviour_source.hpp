@@ -91,6 +91,34 @@ class BehaviourSource {
   virtual std::array<double, 2> au45_range() const { return {0.0, 5.0}; }
 };
 
+// Runs the windows that `s` (a SourceStream, or a core::Stream) has due through `source`, at
+// most `batch` at a time, until none is due; calls after_batch(n) after each batch of n windows
+// and returns how many windows ran. What an offline caller does; the daemon batches the windows
+// of many streams itself.
+template <class S, class AfterBatch>
+std::size_t run_due_windows(S& s, const BehaviourSource& source, int batch, AfterBatch&& after_batch) {
+  const auto T = static_cast<std::size_t>(source.window_frames());
+  std::vector<float> x, y;
+  std::vector<std::uint64_t> idx;
+  std::size_t total = 0;
+  for (;;) {
+    x.clear();
+    idx.clear();
+    std::uint64_t j = 0;
+    while (static_cast<int>(idx.size()) < batch && s.next_window(x, j)) idx.push_back(j);
+    if (idx.empty()) return total;
+    y.resize(idx.size() * kNumOutputs * T);
+    source.run_windows(x.data(), static_cast<int>(idx.size()), y.data(), idx.data());
+    for (std::size_t b = 0; b < idx.size(); ++b) s.accept(idx[b], y.data() + b * kNumOutputs * T);
+    total += idx.size();
+    after_batch(idx.size());
+  }
+}
+template <class S>
+std::size_t run_due_windows(S& s, const BehaviourSource& source, int batch) {
+  return run_due_windows(s, source, batch, [](std::size_t) {});
+}
+
 // How overlapping windows are combined (model.md §10).
 struct WindowOptions {
   int hop_frames = 9;        // 9 = 300 ms
