@@ -68,4 +68,14 @@ BENCHMARK(BM_LoadAndResample44k)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
 
+// What a new stream pays before its first sample: one extractor's construction (every stream of
+// the daemon, every file of behave features, has one).
+void BM_NewExtractor(benchmark::State& state) {
+  for (auto _ : state) {
+    behave::features::Extractor ex;
+    benchmark::DoNotOptimize(ex);
+  }
+}
+BENCHMARK(BM_NewExtractor)->Unit(benchmark::kMicrosecond);
+
 BENCHMARK_MAIN();

@@ -478,18 +478,25 @@ bool laguerre_roots(const std::array<double, kP + 1>& c, std::array<double, kP>&
 
 }  // namespace
 
-FormantF3::FormantF3()
-    : cos_(static_cast<size_t>(kResynthBins - 1) * kResynthLen),
-      sin_(static_cast<size_t>(kResynthBins - 1) * kResynthLen) {
-  for (int k = 1; k < kResynthBins; ++k)
-    for (int i = 0; i < kResynthLen; ++i) {
-      const int ph = (k * i) % kResampN;  // exact phase reduction before the trig call
-      const double t = 2.0 * M_PI * ph / kResampN;
-      const size_t at = (static_cast<size_t>(i / kBlock) * (kResynthBins - 1) + (k - 1)) * kBlock + i % kBlock;
-      cos_[at] = static_cast<float>(std::cos(t));
-      sin_[at] = static_cast<float>(std::sin(t));
-    }
+const FormantF3::Tables& FormantF3::tables() {
+  static const Tables t = [] {
+    Tables r;
+    r.cos.resize(static_cast<size_t>(kResynthBins - 1) * kResynthLen);
+    r.sin.resize(r.cos.size());
+    for (int k = 1; k < kResynthBins; ++k)
+      for (int i = 0; i < kResynthLen; ++i) {
+        const int ph = (k * i) % kResampN;  // exact phase reduction before the trig call
+        const double a = 2.0 * M_PI * ph / kResampN;
+        const size_t at = (static_cast<size_t>(i / kBlock) * (kResynthBins - 1) + (k - 1)) * kBlock + i % kBlock;
+        r.cos[at] = static_cast<float>(std::cos(a));
+        r.sin[at] = static_cast<float>(std::sin(a));
+      }
+    return r;
+  }();
+  return t;
 }
+
+FormantF3::FormantF3() : t_(tables()) {}
 
 float FormantF3::operator()(const std::complex<float>* X) {
   constexpr int N = kResynthLen, P = kOrder;
@@ -504,8 +511,8 @@ float FormantF3::operator()(const std::complex<float>* X) {
   const float x0 = X[0].real();
   for (int b = 0; b < N / kBlock; ++b) {
     V4 a0 = {x0, x0, x0, x0}, a1 = a0, a2 = a0, a3 = a0, a4 = a0;
-    const float* c = cos_.data() + static_cast<size_t>(b) * (kResynthBins - 1) * kBlock;
-    const float* s = sin_.data() + static_cast<size_t>(b) * (kResynthBins - 1) * kBlock;
+    const float* c = t_.cos.data() + static_cast<size_t>(b) * (kResynthBins - 1) * kBlock;
+    const float* s = t_.sin.data() + static_cast<size_t>(b) * (kResynthBins - 1) * kBlock;
     for (int k = 1; k < kResynthBins; ++k, c += kBlock, s += kBlock) {
       const float re = X[k].real(), im = X[k].imag();
       const V4 vr = {re, re, re, re}, vi = {im, im, im, im};

@@ -53,8 +53,13 @@ class FormantF3 {
 
  private:
   // cos/sin(2πki/352) for k = 1…109, i = 0…219, laid out [i / 20][k − 1][i % 20] so that the
-  // resynthesis streams through them in order.
-  std::vector<float> cos_, sin_;
+  // resynthesis streams through them in order. Immutable and the same for every instance: built
+  // once per process and shared (building them was most of a new stream's start-up cost).
+  struct Tables {
+    std::vector<float> cos, sin;
+  };
+  static const Tables& tables();
+  const Tables& t_;
   // Resynthesised samples, time-reversed, then kOrder + 1 zeros (lag padding).
   std::array<float, kResynthLen + kOrder + 1> y_rev_{};
 };
