@@ -315,8 +315,8 @@ DaemonRun run_behaved(const json& changes, const Probe& probe = {}) {
       WsClient w;
       if (w.connect(http, with_token("/v1/ingest", token)) &&
           w.send_text(R"({"type":"start","sample_rate":16000,"format":"s16le","stream":"seed"})") && w.read(5)) {
-        const auto audio = pcm(0.0, 2.0);
-        w.send_binary(audio.data(), audio.size() * 2);
+        const auto speech = pcm(0.0, 2.0);
+        w.send_binary(speech.data(), speech.size() * 2);
         w.send_text(R"({"type":"stop"})");
         const auto deadline = std::chrono::steady_clock::now() + 30s;
         while (std::chrono::steady_clock::now() < deadline) {
