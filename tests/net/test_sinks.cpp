@@ -356,6 +356,11 @@ TEST(GretaZmq, DataCountsFromOneWithPublisherTimestamps) {
     EXPECT_EQ(data_frame(m->text), static_cast<std::uint64_t>(k));
     EXPECT_EQ(split(m->text, ',').at(2), stamps[k - 1]);
   }
+  // The publisher counts a message after zmq has taken it, so the subscriber can see the third
+  // before the count says 3 (under ASan it did): wait for it, bounded.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(2);
+  while (pub.counters().data < 3u && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
   EXPECT_EQ(pub.counters().data, 3u);
   EXPECT_EQ(pub.counters().last_frame, 3u);
 }
