@@ -45,6 +45,11 @@ void HttpSession::on_read(beast::error_code ec, std::size_t) {
       auto res = make(http::status::payload_too_large, false, "application/json",
                       http_error_json("request_too_large"), 11);
       write(std::move(res));
+    } else if (ec.category() == http::make_error_code(http::error::bad_target).category() &&
+               ec != http::error::partial_message) {
+      // A request that is not HTTP/1.x (bad request line, method, version or header): 400, then close.
+      ctx_.log->debug("http {}: bad request: {}", remote_, ec.message());
+      write(make(http::status::bad_request, false, "application/json", http_error_json("bad_request", ec.message()), 11));
     }
     return;
   }
@@ -100,7 +105,7 @@ void HttpSession::handle(http::request<http::string_body>&& req) {
   const std::string_view raw(req.target().data(), req.target().size());
   if (!parse_target(raw, t)) {
     ctx_.log->debug("http {}: malformed target", remote_);
-    return write(error(http::status::bad_request, req, "bad_request", "malformed request target"));
+    return write(error(http::status::bad_request, req, "bad_request", "malformed request target", false));
   }
   enum class Route { healthz, metrics, frames, ingest, file, none } route = Route::none;
   fs::path file;
@@ -135,7 +140,7 @@ void HttpSession::handle(http::request<http::string_body>&& req) {
                         req.version()));
     }
     case Route::metrics: {
-      if (!authorized(req, t)) return unauthorized(req, false);
+      if (!authorized(req, t)) return unauthorized(req, false, t.path);
       std::string body;
       try {
         body = ctx_.handler.metrics_text();
@@ -148,21 +153,25 @@ void HttpSession::handle(http::request<http::string_body>&& req) {
     }
     case Route::frames:
     case Route::ingest: return upgrade(std::move(req), t, route == Route::ingest);
-    case Route::file: return serve_file(req, file);
+    case Route::file:
+      // The source's audio is the user's speech: it takes the token, as the frames do. The viewer's
+      // own files do not (a browser loads them before it can send one).
+      if (file == ctx_.opt.audio_file && t.path == "/v1/audio" && !authorized(req, t)) return unauthorized(req, false, t.path);
+      return serve_file(req, file);
     case Route::none: break;
   }
 }
 
-void HttpSession::unauthorized(const http::request<http::string_body>& req, bool ws) {
+void HttpSession::unauthorized(const http::request<http::string_body>& req, bool ws, std::string_view path) {
   if (ws) ctx_.refused[kUnauthorized].fetch_add(1);
-  ctx_.log->info("http {}: {}: missing or wrong token", remote_, ws ? "WebSocket refused" : "/metrics refused");
+  ctx_.log->info("http {}: {} {} refused: missing or wrong token", remote_, ws ? "WebSocket" : "GET", std::string(path));
   auto res = error(http::status::unauthorized, req, "unauthorized", {}, !ws);
   res->set(http::field::www_authenticate, "Bearer");
   write(std::move(res));
 }
 
 void HttpSession::upgrade(http::request<http::string_body>&& req, const Target& t, bool ingest) {
-  if (!authorized(req, t)) return unauthorized(req, true);
+  if (!authorized(req, t)) return unauthorized(req, true, t.path);
   if (const auto o = req.find(http::field::origin); o != req.end()) {
     const std::string_view origin(o->value().data(), o->value().size());
     if (!origin_allowed(origin, ctx_.opt.allowed_origins)) {

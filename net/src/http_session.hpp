@@ -42,7 +42,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   bool authorized(const http::request<http::string_body>& req, const Target& t) const;
   bool resolve_static(const std::string& path, fs::path& out) const;
   void handle(http::request<http::string_body>&& req);
-  void unauthorized(const http::request<http::string_body>& req, bool ws);
+  void unauthorized(const http::request<http::string_body>& req, bool ws, std::string_view path);
   void upgrade(http::request<http::string_body>&& req, const Target& t, bool ingest);
   void serve_file(const http::request<http::string_body>& req, const fs::path& file);
   void write(std::shared_ptr<Response> res);

@@ -3,6 +3,7 @@
 #include "behave/core/json_reader.hpp"
 #include "behave/net/net_schema.hpp"
 
+#include <algorithm>
 #include <bit>
 #include <cmath>
 #include <limits>
@@ -116,6 +117,19 @@ bool parse_target(std::string_view target, Target& out) {
     out.query.emplace_back(std::move(k), std::move(v));
   }
   return true;
+}
+
+std::string reserved_stream_id(std::string_view id) {
+  const auto numbered = [&](std::string_view prefix) {
+    return id.size() > prefix.size() && id.substr(0, prefix.size()) == prefix &&
+           std::all_of(id.begin() + static_cast<std::ptrdiff_t>(prefix.size()), id.end(),
+                       [](char c) { return c >= '0' && c <= '9'; });
+  };
+  if (id == "auto") return "it names the subscribers' default";
+  if (id == "mic") return "it names the microphone";
+  if (numbered("udp-")) return "udp-<n> names UDP ingest stream n";
+  if (numbered("ws-")) return "ws-<n> names the default stream of WebSocket ingest session n";
+  return "";
 }
 
 bool valid_stream_id(std::string_view id) {
@@ -295,8 +309,8 @@ IngestText parse_ingest_text(std::string_view text, std::uint64_t session) {
       r.error = "stream must match [A-Za-z0-9_.-]{1,32}, got " + short_dump(*st);
       return r;
     }
-    if (st->get_ref<const std::string&>() == "auto") {
-      r.error = "stream \"auto\" is reserved (it names the subscribers' default)";
+    if (const std::string why = reserved_stream_id(st->get_ref<const std::string&>()); !why.empty()) {
+      r.error = "stream \"" + st->get<std::string>() + "\" is reserved (" + why + ")";
       return r;
     }
     s.stream_id = st->get<std::string>();

@@ -29,6 +29,10 @@ bool parse_target(std::string_view target, Target& out);
 
 // [A-Za-z0-9_.-]{1,32}
 bool valid_stream_id(std::string_view id);
+// Why an ingest client may not name its stream `id` ("" = it may): "auto", "mic", and the names
+// the daemon gives UDP streams (udp-<n>) and default WebSocket streams (ws-<n>), so that no client
+// can take another source's stream.
+std::string reserved_stream_id(std::string_view id);
 
 // "Bearer <token>" (scheme case-insensitive) → token; nullopt otherwise.
 std::optional<std::string_view> bearer_token(std::string_view authorization);

@@ -217,6 +217,7 @@ struct DaemonRun {
   json config;
   json healthz;
   int root_status = 0, metrics_status = 0, metrics_with_token = 0, ingest_status = 0, exit_code = -2;
+  int audio_status_without_token = 0;
   std::string audio, metrics, log;
   std::vector<json> mic;          // /v1/frames?stream=mic: hello, frames, end
   std::vector<json> seed_frames;  // the frames of 2 s of speech ingested in one WebSocket message
@@ -295,7 +296,9 @@ DaemonRun run_behaved(const json& changes, const Probe& probe = {}) {
     r.metrics_status = http_get(http, "/metrics").status;
     r.metrics_with_token = http_get(http, "/metrics", {{"Authorization", "Bearer " + token}}).status;
     r.ingest_status = upgrade_request(http, with_token("/v1/ingest", token)).status;
-    const HttpResult audio = http_get(http, "/v1/audio");
+    // The source's audio takes the token when one is set (and is refused without it).
+    r.audio_status_without_token = http_get(http, "/v1/audio").status;
+    const HttpResult audio = http_get(http, with_token("/v1/audio", token));
     r.audio = audio.status == 200 ? audio.body : "";
 
     // The local stream: until it ends, passes frame 100 or stays inactive for a second.
@@ -531,9 +534,12 @@ TEST(ConfigEffectsE2E, SourceTokenLogAndFollowedStreamKeys) {
   expect_effect("/source/file/loop", has_end(c.mic, "stop") && last_seq(c.mic) == 88 && !has_end(e.mic, "stop") && last_seq(e.mic) >= 100,
                 "once: end after frame " + std::to_string(last_seq(c.mic)) + "; looped: frame " + std::to_string(last_seq(e.mic)) +
                     " and no end");
-  expect_effect("/http/token", a.metrics_status == 200 && c.metrics_status == 401 && c.metrics_with_token == 200,
+  expect_effect("/http/token",
+                a.metrics_status == 200 && c.metrics_status == 401 && c.metrics_with_token == 200 &&
+                    a.audio_status_without_token == 200 && c.audio_status_without_token == 401,
                 "GET /metrics " + std::to_string(a.metrics_status) + " / " + std::to_string(c.metrics_status) + ", with the token " +
-                    std::to_string(c.metrics_with_token));
+                    std::to_string(c.metrics_with_token) + "; GET /v1/audio without it " +
+                    std::to_string(a.audio_status_without_token) + " / " + std::to_string(c.audio_status_without_token));
   expect_effect("/log/target", logged_info(a) && !logged_info(c) && c.log.find("behaved: watch the frames") != std::string::npos,
                 "the log left standard error:\n" + c.log);
   ASSERT_EQ(c.seed_frames.size(), 60u);

@@ -231,6 +231,10 @@ TEST(HttpServerUtil, OriginsTokensIds) {
   EXPECT_FALSE(detail::valid_stream_id(""));
   EXPECT_FALSE(detail::valid_stream_id(std::string(33, 'a')));
   EXPECT_FALSE(detail::valid_stream_id("a b"));
+  for (const char* taken : {"auto", "mic", "udp-1", "udp-60", "ws-0", "ws-12"})
+    EXPECT_NE(detail::reserved_stream_id(taken), "") << taken;
+  for (const char* free_id : {"tts", "udp-", "udp-x", "udp-6a", "ws-", "ws-abc", "mic2", "my-udp-1", "Mic"})
+    EXPECT_EQ(detail::reserved_stream_id(free_id), "") << free_id;
 }
 
 TEST(HttpServerUtil, MetricsMergeKeepsOneGroupPerFamily) {
@@ -361,6 +365,56 @@ TEST(HttpServerHttp, TokenViaHeaderOrQuery) {
   EXPECT_EQ(parse(a.read()).value("type", ""), "hello");
   const auto m = behave::test::http_get(f.port(), "/metrics?token=s3cret").body;
   EXPECT_NE(m.find("behave_ws_refused_total{reason=\"unauthorized\"} 2\n"), std::string::npos) << m;
+}
+
+// GET /v1/audio serves the file source's audio, the user's speech: with http.token set it takes
+// the token like /metrics and the WebSockets (it used to be served to anyone). The viewer's own
+// files stay public, as a browser loads them before it can send a token.
+TEST(HttpServerHttp, SourceAudioTakesTheTokenAndViewerFilesDoNot) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / ("behave_http_audio_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir / "web");
+  std::ofstream(dir / "web" / "index.html") << "<html>viewer</html>";
+  std::ofstream(dir / "speech.wav", std::ios::binary) << std::string("RIFF\0\0\0\0WAVE", 12);
+  auto o = test_options();
+  o.token = "s3cret";
+  o.web_root = (dir / "web").string();
+  o.audio_file = (dir / "speech.wav").string();
+  {
+    Fixture f(o);
+    auto r = behave::test::http_get(f.port(), "/v1/audio");
+    EXPECT_EQ(r.status, 401);
+    EXPECT_EQ(r.header("www-authenticate"), "Bearer");
+    EXPECT_EQ(r.body.find("WAVE"), std::string::npos);
+    EXPECT_EQ(behave::test::http_get(f.port(), "/v1/audio?token=nope").status, 401);
+    r = behave::test::http_get(f.port(), "/v1/audio", {{"Authorization", "Bearer s3cret"}});
+    EXPECT_EQ(r.status, 200);
+    EXPECT_EQ(r.body.size(), 12u);
+    EXPECT_EQ(behave::test::http_get(f.port(), "/v1/audio?token=s3cret").status, 200);
+    EXPECT_EQ(behave::test::http_get(f.port(), "/").status, 200);  // the viewer without a token
+  }
+  o.token.clear();
+  {
+    Fixture f(o);
+    EXPECT_EQ(behave::test::http_get(f.port(), "/v1/audio").status, 200);  // no token configured
+  }
+  fs::remove_all(dir);
+}
+
+// A request that is not HTTP/1.x gets 400 and a close (it used to be closed without a reply).
+TEST(HttpServerHttp, MalformedRequestsGet400ThenClose) {
+  Fixture f;
+  for (const char* bad : {"GET\r\n\r\n", "GET /healthz HTTP/9.9\r\n\r\n", "G@T /healthz HTTP/1.1\r\n\r\n",
+                          "GET /healthz HTTP/1.1\r\nno colon here\r\n\r\n", "GET healthz HTTP/1.1\r\n\r\n",
+                          "\x16\x03\x01\x02\x00\x01\x00\x01\xfc\x03\x03\r\n\r\n"}) {
+    const auto r = behave::test::raw_exchange(f.port(), bad, 3);
+    EXPECT_TRUE(r.closed) << bad;
+    EXPECT_EQ(r.received.rfind("HTTP/1.1 400 ", 0), 0u) << bad << " → " << r.received;
+    EXPECT_NE(r.received.find("\"bad_request\""), std::string::npos) << bad << " → " << r.received;
+  }
+  // A well-formed request on the same server still works.
+  EXPECT_EQ(behave::test::http_get(f.port(), "/healthz").status, 200);
 }
 
 TEST(HttpServerHttp, OriginRules) {
@@ -745,6 +799,10 @@ TEST(HttpServerIngest, EveryErrorOfTheTable) {
       {R"({"type":"start","sample_rate":16000,"format":"s16le","channels":0})", "channels"},
       {R"({"type":"start","sample_rate":16000,"format":"s16le","stream":"a b"})", "stream"},
       {R"({"type":"start","sample_rate":16000,"format":"s16le","stream":"auto"})", "stream"},
+      // The names of other sources' streams: no ingest client can take them over.
+      {R"({"type":"start","sample_rate":16000,"format":"s16le","stream":"mic"})", "\"mic\" is reserved (it names the microphone)"},
+      {R"({"type":"start","sample_rate":16000,"format":"s16le","stream":"udp-60"})", "\"udp-60\" is reserved (udp-<n> names UDP ingest stream n)"},
+      {R"({"type":"start","sample_rate":16000,"format":"s16le","stream":"ws-3"})", "\"ws-3\" is reserved (ws-<n> names the default stream of WebSocket ingest session n)"},
       {R"({"type":"start","sample_rate":16000,"format":"s16le","frames":1})", "frames"},
       {R"({"type":"start","sample_rate":16000,"format":"s16le","rate":1})", "rate"},
   };
@@ -792,7 +850,7 @@ TEST(HttpServerIngest, EveryErrorOfTheTable) {
     std::lock_guard<std::mutex> lk(f.handler.mu);
     EXPECT_EQ(f.handler.audio[0], (std::vector<float>{1.0f, -1.0f, 0.5f}));
   }
-  EXPECT_EQ(metric(f.port(), "behave_ingest_errors_total{code=\"bad_start\"}"), 12u);
+  EXPECT_EQ(metric(f.port(), "behave_ingest_errors_total{code=\"bad_start\"}"), 15u);
   EXPECT_EQ(metric(f.port(), "behave_ingest_errors_total{code=\"clipped_samples\"}"), 2u);
   EXPECT_EQ(metric(f.port(), "behave_ingest_errors_total{code=\"bad_length\"}"), 3u);
   EXPECT_EQ(metric(f.port(), "behave_ingest_clipped_samples_total"), 4u);
@@ -804,7 +862,7 @@ TEST(HttpServerIngest, RefusalsFromTheDaemon) {
   f.handler.start_reply = "stream_busy";
   WsClient c;
   ASSERT_TRUE(c.connect(f.port(), "/v1/ingest"));
-  ASSERT_TRUE(c.send_text(R"({"type":"start","sample_rate":16000,"format":"s16le","stream":"mic"})"));
+  ASSERT_TRUE(c.send_text(R"({"type":"start","sample_rate":16000,"format":"s16le","stream":"tts"})"));
   json e = expect_error(c, "stream_busy");
   EXPECT_EQ(e["message"], "refused by the test");
   {
@@ -828,6 +886,34 @@ TEST(HttpServerIngest, RefusalsFromTheDaemon) {
   expect_error(c, "internal", true);
   EXPECT_TRUE(c.wait_closed(3));
   EXPECT_EQ(c.close_code(), 1011);
+}
+
+// A client that dies in the middle of a binary message: the session ends at once (the daemon is
+// told "disconnect"), and its connection and ingest slots are free again; nothing waits for
+// ws.dead_after_s.
+TEST(HttpServerIngest, AClientDroppingMidMessageFreesItsSlotAtOnce) {
+  auto o = test_options();
+  o.max_ingest = 1;
+  o.dead_after_s = 30;
+  Fixture f(o);
+  for (int round = 0; round < 3; ++round) {  // the one slot is reused each time
+    const auto t0 = std::chrono::steady_clock::now();
+    ASSERT_TRUE(behave::test::ws_drop_mid_message(f.port(), "/v1/ingest",
+                                                  R"({"type":"start","sample_rate":16000,"format":"s16le","stream":"d)" +
+                                                      std::to_string(round) + R"("})",
+                                                  4000, 1000));
+    ASSERT_TRUE(f.handler.wait([&] { return f.handler.stops.size() == static_cast<std::size_t>(round + 1); }, 3))
+        << "round " << round;
+    EXPECT_EQ(f.handler.stop_reasons().back(), "disconnect");
+    EXPECT_TRUE(eventually([&] { return metric(f.port(), "behave_ws_ingest_clients") == 0; }, 1.0));
+    EXPECT_TRUE(eventually([&] { return metric(f.port(), "behave_ws_clients") == 0; }, 1.0));
+    EXPECT_LT(std::chrono::steady_clock::now() - t0, 2s);
+  }
+  EXPECT_EQ(f.handler.audio_count(), 0u);  // the partial message was never delivered
+  WsClient c;  // and a new client gets the slot
+  ASSERT_TRUE(c.connect(f.port(), "/v1/ingest")) << c.error();
+  ASSERT_TRUE(c.send_text(R"({"type":"start","sample_rate":16000,"format":"s16le","stream":"later"})"));
+  EXPECT_EQ(parse(c.read()).value("type", ""), "hello");
 }
 
 TEST(HttpServerIngest, MessageTooLargeIsFatal1009) {

@@ -1,9 +1,12 @@
 #include "ws_client.hpp"
 
+#include <array>
 #include <chrono>
 #include <deque>
+#include <functional>
 
 #include <boost/asio/connect.hpp>
+#include <boost/asio/write.hpp>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/beast/core.hpp>
@@ -106,6 +109,96 @@ HttpResult http_request(std::uint16_t port, const std::string& method, const std
 
 HttpResult upgrade_request(std::uint16_t port, const std::string& target, const Headers& headers, double timeout_s) {
   return request(port, "GET", target, headers, timeout_s, true);
+}
+
+RawResult raw_exchange(std::uint16_t port, const std::string& bytes, double timeout_s) {
+  RawResult r;
+  asio::io_context ioc;
+  tcp::socket s(ioc);
+  beast::error_code ec;
+  s.connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port), ec);
+  if (ec) return r;
+  asio::write(s, asio::buffer(bytes), ec);
+  std::array<char, 4096> buf;
+  std::function<void()> next = [&] {
+    s.async_read_some(asio::buffer(buf), [&](beast::error_code e, std::size_t n) {
+      r.received.append(buf.data(), n);
+      if (e) {
+        r.closed = true;
+        return;
+      }
+      next();
+    });
+  };
+  next();
+  if (!run_until(ioc, timeout_s, [&] { return r.closed; })) {
+    s.close(ec);  // our close, not the server's
+    ioc.restart();
+    ioc.run_for(std::chrono::milliseconds(50));
+    r.closed = false;
+  }
+  return r;
+}
+
+namespace {
+// A client frame (RFC 6455 §5.2): FIN, the opcode, the masked payload length, a zero mask.
+std::string ws_frame_header(int opcode, std::size_t len) {
+  std::string h;
+  h.push_back(static_cast<char>(0x80 | opcode));
+  if (len < 126) {
+    h.push_back(static_cast<char>(0x80 | len));
+  } else if (len < 65536) {
+    h.push_back(static_cast<char>(0x80 | 126));
+    h.push_back(static_cast<char>(len >> 8));
+    h.push_back(static_cast<char>(len & 0xff));
+  } else {
+    h.push_back(static_cast<char>(0x80 | 127));
+    for (int i = 7; i >= 0; --i) h.push_back(static_cast<char>((static_cast<std::uint64_t>(len) >> (8 * i)) & 0xff));
+  }
+  h.append(4, '\0');  // mask 0: the payload is sent as is
+  return h;
+}
+}  // namespace
+
+bool ws_drop_mid_message(std::uint16_t port, const std::string& target, const std::string& text, std::size_t declared,
+                         std::size_t sent, double settle_s) {
+  asio::io_context ioc;
+  tcp::socket s(ioc);
+  beast::error_code ec;
+  s.connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port), ec);
+  if (ec) return false;
+  const std::string req = "GET " + target +
+                          " HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                          "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n";
+  asio::write(s, asio::buffer(req), ec);
+  if (ec) return false;
+  std::string got;
+  std::array<char, 4096> buf;
+  bool done = false;
+  std::function<void()> next = [&] {
+    s.async_read_some(asio::buffer(buf), [&](beast::error_code e, std::size_t n) {
+      got.append(buf.data(), n);
+      if (e) {
+        done = true;
+        return;
+      }
+      next();
+    });
+  };
+  next();
+  run_until(ioc, 3, [&] { return got.find("\r\n\r\n") != std::string::npos || done; });
+  if (got.rfind("HTTP/1.1 101", 0) != 0) return false;
+  asio::write(s, asio::buffer(ws_frame_header(1, text.size()) + text), ec);
+  if (ec) return false;
+  run_until(ioc, settle_s, [&] { return done; });
+  const std::string partial = ws_frame_header(2, declared) + std::string(sent, '\0');
+  asio::write(s, asio::buffer(partial), ec);
+  if (ec) return false;
+  s.set_option(asio::socket_base::linger(true, 0), ec);  // close with a reset, as a dying peer
+  s.close(ec);
+  ioc.restart();
+  ioc.run_for(std::chrono::milliseconds(20));
+  return true;
 }
 
 bool silent_connection_closed_within(std::uint16_t port, double timeout_s) {

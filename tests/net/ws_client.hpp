@@ -37,6 +37,19 @@ inline HttpResult http_get(std::uint16_t port, const std::string& target, const 
 // A GET with WebSocket upgrade headers, read as plain HTTP (101 on success, then dropped).
 HttpResult upgrade_request(std::uint16_t port, const std::string& target, const Headers& headers = {},
                            double timeout_s = 5);
+// Sends `bytes` as they are on a fresh connection and returns everything the server sends back
+// until it closes the connection or timeout_s passes (closed says which).
+struct RawResult {
+  std::string received;
+  bool closed = false;
+};
+RawResult raw_exchange(std::uint16_t port, const std::string& bytes, double timeout_s = 5);
+// A WebSocket client that dies mid-message: the upgrade on `target`, one masked text message
+// (`text`), a wait of settle_s for the server's answers, then the header of a binary message
+// declaring `declared` payload bytes followed by only `sent` of them, and the socket closed
+// (reset). True if every step up to the close succeeded.
+bool ws_drop_mid_message(std::uint16_t port, const std::string& target, const std::string& text, std::size_t declared,
+                         std::size_t sent, double settle_s = 0.3);
 // Connects and sends nothing; true if the server closes the connection within timeout_s.
 bool silent_connection_closed_within(std::uint16_t port, double timeout_s);
 
