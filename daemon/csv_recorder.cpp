@@ -1,5 +1,7 @@
 #include "csv_recorder.hpp"
 
+#include <cerrno>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <vector>
@@ -17,7 +19,8 @@ struct CsvRecorder::Files {
   std::string openface_path, greta_path;
   core::GretaCsvWriter greta_rows;
   std::string buf;
-  bool failed = false;
+  bool failed = false;        // a non-finite frame was reported (once)
+  bool write_failed = false;  // a write failed: the files are closed, the rest is not recorded
 };
 
 CsvRecorder::CsvRecorder(config::CsvOutConfig options, Metrics& metrics) : opt_(std::move(options)), metrics_(metrics) {
@@ -91,6 +94,23 @@ void CsvRecorder::run() {
   for (const auto& key : open) handle({Event::Kind::end, key, {}});
 }
 
+// A write that failed (a full disk, RLIMIT_FSIZE, an I/O error): named once with the file and the
+// system's reason, counted, and this stream's files are closed; the stream itself goes on, and
+// the next stream tries again.
+void CsvRecorder::check_written(Files& f) {
+  const bool of_bad = f.openface.is_open() && !f.openface;
+  const bool gr_bad = f.greta.is_open() && !f.greta;
+  if (!of_bad && !gr_bad) return;
+  const int err = errno;
+  const std::string& path = of_bad ? f.openface_path : f.greta_path;
+  spdlog::error("csv_out: {}: write failed ({}); recording of this stream stopped, the stream goes on", path,
+                err ? std::strerror(err) : "unknown error");
+  metrics_.add("behave_csv_write_errors_total", "", 1, "CSV recordings stopped by a write error");
+  f.write_failed = true;
+  f.openface.close();
+  f.greta.close();
+}
+
 void CsvRecorder::handle(const Event& e) {
   switch (e.kind) {
     case Event::Kind::hello: {
@@ -115,6 +135,7 @@ void CsvRecorder::handle(const Event& e) {
       const auto it = files_.find(e.key);
       if (it == files_.end()) return;
       Files& f = *it->second;
+      if (f.write_failed) return;
       try {
         if (f.openface.is_open()) f.openface << core::openface_csv_row(e.frame);
         if (f.greta.is_open()) {
@@ -126,12 +147,17 @@ void CsvRecorder::handle(const Event& e) {
         if (!f.failed) spdlog::warn("csv_out: {}: {}", e.key, err.what());
         f.failed = true;
       }
+      check_written(f);
       break;
     }
     case Event::Kind::end: {
       const auto it = files_.find(e.key);
       if (it == files_.end()) return;
       Files& f = *it->second;
+      if (f.write_failed) {
+        files_.erase(it);
+        break;
+      }
       if (f.greta.is_open()) {
         f.buf.clear();
         f.greta_rows.finish(f.buf);

@@ -49,6 +49,7 @@ class CsvRecorder {
   struct Files;
   void run();
   void handle(const Event& e);
+  void check_written(Files& f);
   void push(Event e);
 
   config::CsvOutConfig opt_;

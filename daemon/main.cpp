@@ -13,6 +13,7 @@
 #include <cerrno>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <map>
 #include <memory>
@@ -99,6 +100,9 @@ void install_signal_handlers() {
   sa.sa_flags = SA_RESTART;
   for (const int s : {SIGINT, SIGTERM, SIGHUP}) ::sigaction(s, &sa, nullptr);
   ::signal(SIGPIPE, SIG_IGN);
+  // A file over RLIMIT_FSIZE (or a full disk) is a write error for the CSV recorder to report,
+  // not a signal that kills the daemon.
+  ::signal(SIGXFSZ, SIG_IGN);
 }
 
 // The next signal within timeout_ms, or 0.
@@ -285,6 +289,7 @@ int main(int argc, char** argv) {
     return daemon::kExitAudio;
   }
 
+  if (mic) outputs.set_source_problem([m = mic.get()] { return m->problem(); });
   sd_notify(0, "READY=1");
   spdlog::info("ready ({:.2f} s after start)", std::chrono::duration<double>(Clock::now() - started).count());
   std::fprintf(stderr, "behaved: watch the frames at http://%s:%u/ or ws://%s:%u/v1/frames\n", cfg.http.bind.c_str(),
@@ -307,6 +312,11 @@ int main(int argc, char** argv) {
         continue;
       }
       try {
+        // Only a regular file: opening a FIFO without a writer (or a device) would block this
+        // loop, and with it SIGTERM.
+        std::error_code fec;
+        if (!std::filesystem::is_regular_file(config_path, fec))
+          throw config::ConfigError(config_path + ": not a regular file (a reload reads only regular files)");
         const auto next = config::load_config(config_path);
         // Applied live: the log level. The rest needs a restart (logged, never half-applied).
         spdlog::default_logger()->set_level(level_of(next.log.level));
@@ -332,5 +342,12 @@ int main(int argc, char** argv) {
   io.stop();
   io_thread.join();
   spdlog::info("stopped");
+  if (mic && mic->abandoned()) {
+    // Its thread is still inside the audio library (a hung sound server): the library's exit
+    // handlers would wait for it. Everything of ours is done and flushed.
+    spdlog::shutdown();
+    std::fflush(nullptr);
+    std::_Exit(0);
+  }
   return 0;
 }

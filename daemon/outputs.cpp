@@ -109,6 +109,16 @@ std::string Outputs::healthz(int& status) {
                    {"model", cfg_.uses_rules() ? "rules" : cfg_.model},
                    {"streams", pipeline_.active_streams()}};
   j.update(health_details_);
+  std::function<std::string()> problem;
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    problem = source_problem_;
+  }
+  if (problem)
+    if (const std::string p = problem(); !p.empty()) {
+      j["status"] = "degraded";
+      j["reason"] = p;
+    }
   return j.dump();
 }
 

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <chrono>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -41,6 +42,12 @@ class Outputs : public net::ServerHandler, public Sink {
   void stop_ingest();  // UDP ingest: ends its streams
   // Added to every /healthz answer (e.g. the threads in use); before make_server().
   void set_health_details(nlohmann::json details) { health_details_ = std::move(details); }
+  // What is wrong with the configured audio source ("" = nothing): /healthz then says
+  // "degraded" with this as its reason (HTTP 200: the daemon still serves ingest and subscribers).
+  void set_source_problem(std::function<std::string()> f) {
+    std::lock_guard<std::mutex> l(mu_);
+    source_problem_ = std::move(f);
+  }
   void stop();         // push outputs; writes the Greta 25 fps CSVs
 
   // ServerHandler
@@ -80,6 +87,7 @@ class Outputs : public net::ServerHandler, public Sink {
   std::vector<std::pair<std::string, bool>> active_;           // open streams in start order (id, is_ingest)
   std::unique_ptr<CsvRecorder> csv_;
   nlohmann::json health_details_ = nlohmann::json::object();
+  std::function<std::string()> source_problem_;
 };
 
 }  // namespace behave::daemon

@@ -33,6 +33,10 @@ struct Pipeline::Stream {
   bool release_now = false;          // shutdown or restart: release what waits without waiting
   std::uint64_t released = 0, late = 0, dropped = 0;
   std::atomic<bool> busy{false}, ended{false};
+  // A restart of an id whose previous epoch still computes: this epoch takes audio at once but
+  // waits, unprocessed and without its hello, until `after` has sent its end (emit_end).
+  std::atomic<bool> held{false};
+  Stream* after = nullptr;  // under Pipeline::mu_
   // Worker state (one worker at a time, guarded by busy).
   std::unique_ptr<core::Stream> chain;
   std::vector<core::BehaviourFrame> fresh;  // pulled from the chain, not yet queued
@@ -142,53 +146,44 @@ Pipeline::StreamPtr Pipeline::open(const std::string& id, const std::string& sou
     spdlog::warn("stream {}: {}", id, e.what());
     return nullptr;
   }
+  // A previous epoch of the id that its source has closed goes on computing; its frames are
+  // released at once (a restart never waits for the clock), and this epoch waits behind it,
+  // buffering its audio, so that a restarted stream loses nothing. An epoch still taking audio
+  // is a second client on the same id: refused.
   StreamPtr previous;
   {
     std::lock_guard<std::mutex> l(mu_);
     for (const auto& o : streams_)
       if (o->info.id == id && !o->ended) {
         std::lock_guard<std::mutex> ol(o->mu);
-        if (!o->computed_all) {
+        if (!o->closing) {
           error = "stream_busy";
           return nullptr;
         }
-        previous = o;
-      }
-  }
-  if (previous) {  // its frames only wait for the clock: release them and end it now
-    {
-      std::lock_guard<std::mutex> l(previous->mu);
-      previous->release_now = true;
-    }
-    {
-      std::lock_guard<std::mutex> l(mu_);
-      ++release_seq_;
-    }
-    release_cv_.notify_all();
-    const auto deadline = Clock::now() + std::chrono::seconds(2);
-    while (!previous->ended && Clock::now() < deadline) std::this_thread::sleep_for(std::chrono::milliseconds(1));
-    if (!previous->ended) {
-      error = "stream_busy";
-      return nullptr;
-    }
-  }
-  {
-    std::lock_guard<std::mutex> l(mu_);
-    for (const auto& o : streams_)
-      if (o->info.id == id && !o->ended) {
-        error = "stream_busy";
-        return nullptr;
+        previous = o;  // the latest (streams_ is in opening order)
       }
     s->info = {id, next_epoch(id), source, rate, is_ingest};
-  }
-  const std::string hello = hello_json(s->info, true);
-  for (Sink* k : sinks_) k->hello(s->info, hello);
-  {
-    std::lock_guard<std::mutex> l(mu_);
+    if (previous) {
+      {
+        std::lock_guard<std::mutex> ol(previous->mu);
+        previous->release_now = true;
+      }
+      s->held = true;
+      s->after = previous.get();
+      ++release_seq_;
+    }
     streams_.push_back(s);
   }
+  if (previous) {
+    release_cv_.notify_all();
+    spdlog::info("stream {} epoch {} opened ({}, {} Hz); it starts when epoch {} has ended", id, s->info.epoch, source,
+                 rate, previous->info.epoch);
+  } else {
+    const std::string hello = hello_json(s->info, true);
+    for (Sink* k : sinks_) k->hello(s->info, hello);
+    spdlog::info("stream {} epoch {} opened ({}, {} Hz)", id, s->info.epoch, source, rate);
+  }
   metrics_.add("behave_streams_started_total", "source=\"" + source + "\"", 1, "Streams opened");
-  spdlog::info("stream {} epoch {} opened ({}, {} Hz)", id, s->info.epoch, source, rate);
   return s;
 }
 
@@ -266,6 +261,7 @@ void Pipeline::worker_loop() {
     xbatch.clear();
     std::vector<Stream*> mine;
     for (auto& sp : snap) {
+      if (sp->held) continue;  // waits for its previous epoch's end
       bool expected = false;
       if (!sp->busy.compare_exchange_strong(expected, true)) continue;  // another worker has it
       if (sp->input_finished && sp->chain->done()) {  // computed: it only waits for its release time
@@ -406,7 +402,7 @@ void Pipeline::release_loop() {
     finished.clear();
     for (auto& sp : snap) {
       Stream& s = *sp;
-      if (s.ended) continue;
+      if (s.ended || s.held) continue;
       std::lock_guard<std::mutex> l(s.mu);
       while (!s.waiting.empty()) {
         const auto t = s.due(s.waiting.front().frame.seq, latency_s_);
@@ -452,8 +448,27 @@ void Pipeline::emit_end(Stream& s) {
   spdlog::info("stream {} epoch {} ended ({}): {} frames, {:.2f} s, {} late, {} dropped", s.info.id, s.info.epoch, e.reason,
                e.frames, e.duration_s, late, dropped);
   s.ended = true;
-  std::lock_guard<std::mutex> l(mu_);
-  std::erase_if(streams_, [&](const StreamPtr& p) { return p.get() == &s; });
+  StreamPtr next;  // the epoch that waited for this one
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    std::erase_if(streams_, [&](const StreamPtr& p) { return p.get() == &s; });
+    for (const auto& o : streams_)
+      if (o->after == &s) {
+        o->after = nullptr;
+        next = o;
+        break;
+      }
+  }
+  if (!next) return;
+  const std::string hello = hello_json(next->info, true);
+  for (Sink* k : sinks_) k->hello(next->info, hello);
+  next->held = false;
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    ++work_seq_;
+    ++release_seq_;
+  }
+  cv_.notify_all();
 }
 
 }  // namespace behave::daemon

@@ -220,7 +220,9 @@ bool MicSource::open_device(std::string& error) {
     }
     pa_stream_ = s;
     rate_ = r;
-    spdlog::info("microphone: {} at {:.0f} Hz, {} channel(s)", info->name, r, channels_);
+    if (!announced_) spdlog::info("microphone: {} at {:.0f} Hz, {} channel(s)", info->name, r, channels_);
+    else spdlog::debug("microphone: {} reopened at {:.0f} Hz, {} channel(s)", info->name, r, channels_);
+    announced_ = true;
     return true;
   }
   if (error.empty()) error = std::string(info->name) + ": none of the sample rates is supported";
@@ -251,46 +253,123 @@ void MicSource::start() {
   th_ = std::thread([this] { run(); });
 }
 
+std::string MicSource::problem() const {
+  std::lock_guard<std::mutex> l(problem_mu_);
+  return problem_;
+}
+
 void MicSource::run() {
+  // On the way out, the device is closed here, not in stop(): with a hung server that can
+  // block, and stop() only waits for this thread so long.
+  struct Exit {
+    MicSource& m;
+    ~Exit() {
+      m.close_device();
+      m.exited_ = true;
+    }
+  } exit_flag{*this};
+  // States: capturing (device and stream open); lost (no device: wait, then try to reopen);
+  // reopened (device open, no audio yet: the stream opens with the first audio, so that a device
+  // that opens but stays silent makes no empty epochs).
+  using Clock = std::chrono::steady_clock;
+  const auto stall = std::chrono::duration<double>(kStallS), start = std::chrono::duration<double>(kStartS);
   std::vector<float> buf(4096);
   double backoff = o_.reopen_backoff_s;
-  std::uint64_t reported = 0;
+  std::uint64_t reported = 0, attempts = 0;
+  auto last_audio = Clock::now(), opened = Clock::now();
+  const auto set_problem = [&](std::string p) {
+    std::lock_guard<std::mutex> l(problem_mu_);
+    problem_ = std::move(p);
+  };
   while (!stop_) {
-    if (pa_stream_ && Pa_IsStreamActive(static_cast<PaStream*>(pa_stream_)) != 1) {
-      // The device went away: end the stream and reopen with backoff.
-      spdlog::warn("microphone lost; reopening in {:.1f} s", backoff);
-      lost_ = true;
-      close_device();
-      p_.close(*stream_, "device_lost");
-      stream_.reset();
-    }
-    if (!pa_stream_) {
-      std::this_thread::sleep_for(std::chrono::duration<double>(backoff));
-      std::string err;
-      if (open_device(err)) {
-        stream_ = p_.open("mic", "mic", static_cast<std::uint32_t>(rate_), false, err);
-        lost_ = !stream_;
-        backoff = o_.reopen_backoff_s;
-      } else {
-        backoff = std::min(backoff * 2, o_.reopen_backoff_max_s);
+    if (pa_stream_) {
+      std::string why;
+      if (Pa_IsStreamActive(static_cast<PaStream*>(pa_stream_)) != 1) why = "the capture stream stopped";
+      else if (Clock::now() - last_audio > (Clock::now() - opened < start ? start : stall))
+        why = "no audio for " + std::to_string(static_cast<int>(kStallS * 1000)) + " ms (capture stalled)";
+      if (!why.empty()) {
+        if (stream_) {  // capturing: end the stream (its frames so far go out)
+          spdlog::warn("microphone lost: {}; reopening every {:.2f}-{:.2f} s", why, o_.reopen_backoff_s, o_.reopen_backoff_max_s);
+          set_problem("microphone lost: " + why);
+          m_.add("behave_mic_lost_total", "", 1, "Times the microphone was lost or stalled");
+          lost_ = true;
+          // What the callback had captured still belongs to this stream.
+          for (std::size_t n; (n = ring_.read(buf.data(), buf.size())) > 0;) p_.push(*stream_, buf.data(), n);
+          p_.close(*stream_, "device_lost");  // protocols.md's reason for a stall as for a loss; the log says which
+          stream_.reset();
+          attempts = 0;
+          backoff = o_.reopen_backoff_s;
+        } else {  // reopened, but no audio came
+          spdlog::debug("microphone: attempt {}: {}", attempts, why);
+          backoff = std::min(backoff * 2, o_.reopen_backoff_max_s);
+        }
+        // Last: with a hung server, stopping the device can block until the server wakes up.
+        close_device();
+        continue;
       }
+      const std::size_t n = ring_.read(buf.data(), buf.size());
+      if (n > 0) {
+        last_audio = Clock::now();
+        if (!stream_) {
+          std::string err;
+          stream_ = p_.open("mic", "mic", static_cast<std::uint32_t>(rate_), false, err);
+          if (stream_) {
+            spdlog::info("microphone back after {} attempt(s)", attempts);
+            set_problem("");
+            lost_ = false;
+            backoff = o_.reopen_backoff_s;
+          } else {
+            spdlog::warn("microphone: stream mic: {}", err);
+          }
+        }
+        if (stream_) p_.push(*stream_, buf.data(), n);
+      }
+      const std::uint64_t o = overruns_.load();
+      if (o != reported) {
+        m_.add("behave_audio_dropped_seconds_total", "source=\"mic\"", static_cast<double>(o - reported) / rate_);
+        reported = o;
+      }
+      if (n == 0) std::this_thread::sleep_for(std::chrono::milliseconds(10));
       continue;
     }
-    const std::size_t n = ring_.read(buf.data(), buf.size());
-    if (n > 0 && stream_) p_.push(*stream_, buf.data(), n);
-    const std::uint64_t o = overruns_.load();
-    if (o != reported) {
-      m_.add("behave_audio_dropped_seconds_total", "source=\"mic\"", static_cast<double>(o - reported) / rate_);
-      reported = o;
+    {  // lost: wait (SIGTERM wakes it), then try the device again
+      std::unique_lock<std::mutex> l(wait_mu_);
+      wait_cv_.wait_for(l, std::chrono::duration<double>(backoff), [&] { return stop_.load(); });
     }
-    if (n == 0) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    if (stop_) break;  // no further attempt after SIGTERM
+    std::string err;
+    ++attempts;
+    if (open_device(err)) {
+      last_audio = opened = Clock::now();  // it has kStartS to deliver steady audio
+      continue;
+    }
+    backoff = std::min(backoff * 2, o_.reopen_backoff_max_s);
+    set_problem("microphone lost: " + err);
+    // Every attempt at debug; at info the first and every 10th, with the next delay.
+    if (attempts == 1 || attempts % 10 == 0)
+      spdlog::info("microphone: attempt {} failed ({}); next in {:.1f} s", attempts, err, backoff);
+    else
+      spdlog::debug("microphone: attempt {} failed ({}); next in {:.1f} s", attempts, err, backoff);
   }
 }
 
 void MicSource::stop() {
   if (stop_.exchange(true) || !th_.joinable()) return;  // stopped, or never started
-  th_.join();
-  close_device();
+  {
+    std::lock_guard<std::mutex> l(wait_mu_);
+  }
+  wait_cv_.notify_all();
+  // A hung sound server can block the capture thread inside PortAudio (opening or stopping a
+  // device): SIGTERM must not wait for it. After 0.5 s the thread is left to the process's exit.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(500);
+  while (!exited_ && std::chrono::steady_clock::now() < deadline) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  if (!exited_) {
+    spdlog::warn("microphone: the capture thread is blocked in the audio library; not waiting for it");
+    th_.detach();
+    abandoned_ = true;
+    return;
+  }
+  th_.join();  // it closed the device (on its way out, within the deadline)
   if (stream_) p_.close(*stream_, "shutdown");
   Pa_Terminate();
 }

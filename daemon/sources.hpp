@@ -4,6 +4,8 @@
 #pragma once
 
 #include <atomic>
+#include <condition_variable>
+#include <mutex>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -65,6 +67,15 @@ class MicSource {
   void start();  // opens the device (throws std::runtime_error naming it when it cannot)
   void stop();
   bool device_lost() const { return lost_; }
+  // True if stop() left the capture thread blocked in the audio library (the process must then
+  // end with _Exit: the library's exit handlers would wait for that thread).
+  bool abandoned() const { return abandoned_; }
+  // Why the configured microphone is not capturing ("" while it is): for /healthz.
+  std::string problem() const;
+  // No audio from an open device for this long is a stall: handled as a lost device. A device
+  // just opened gets kStartS (through PulseAudio the first periods come in a burst, then nothing
+  // for up to a second, then every 20 ms).
+  static constexpr double kStallS = 0.5, kStartS = 2.0;
   // Called by PortAudio's callback (sources.cpp) on the audio thread: copies, never blocks.
   static void on_audio(const void* in, unsigned long frames, void* user);
 
@@ -78,9 +89,16 @@ class MicSource {
   void* pa_stream_ = nullptr;
   int channels_ = 1;
   double rate_ = 16000;
+  bool announced_ = false;  // the device's first opening is logged at info, reopenings at debug
   SpscRing ring_;
   std::atomic<std::uint64_t> overruns_{0};
-  std::atomic<bool> stop_{false}, lost_{false}, pa_error_{false};
+  std::atomic<bool> stop_{false}, lost_{false}, pa_error_{false}, exited_{false};
+  bool abandoned_ = false;
+  // stop() wakes the reopen wait at once.
+  std::mutex wait_mu_;
+  std::condition_variable wait_cv_;
+  mutable std::mutex problem_mu_;
+  std::string problem_;
   std::thread th_;
   Pipeline::StreamPtr stream_;
 };

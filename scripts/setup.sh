@@ -19,6 +19,9 @@ PACKAGES=(
   nlohmann-json3-dev libspdlog-dev libcli11-dev libsystemd-dev
   # tests and benchmarks; headless Chromium opens the HTML reports and the viewer in tests
   libgtest-dev libgmock-dev libbenchmark-dev chromium
+  # the microphone tests: a private PulseAudio server with a null sink is the capture device,
+  # reached by PortAudio through ALSA's pulse plugin
+  pulseaudio pulseaudio-utils libasound2-plugins
 )
 
 missing=()

@@ -4,7 +4,7 @@
 include(GoogleTest)
 
 add_library(behave_test_support STATIC support/wav.cpp support/lld_compare.cpp support/process.cpp support/daemon.cpp
-                                       support/synth_corpus.cpp)
+                                       support/synth_corpus.cpp support/pulse.cpp)
 target_include_directories(behave_test_support PUBLIC support)
 target_compile_definitions(behave_test_support PUBLIC BEHAVE_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
                                                       BEHAVE_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
@@ -93,6 +93,14 @@ behave_test(test_e2e
   LABELS "e2e")
 target_include_directories(test_e2e PRIVATE net)
 add_dependencies(test_e2e behaved)
+
+# The microphone path on a real (virtual) capture device: a private PulseAudio server per test.
+behave_test(test_mic
+  SOURCES e2e/test_mic.cpp
+  LIBS behave_ws_client nlohmann_json::nlohmann_json Boost::boost
+  LABELS "e2e")
+target_include_directories(test_mic PRIVATE net)
+add_dependencies(test_mic behaved)
 
 # The keys only behaved reads, on the real daemon: a few runs with many keys changed at once,
 # compared with a run at the defaults. One process for the whole file, so that each run happens once.

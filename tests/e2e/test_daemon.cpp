@@ -3,12 +3,15 @@
 // a frontend drives it, stopped with signals. Every wait has a deadline.
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <sys/resource.h>
+#include <sys/stat.h>
 
 #include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <memory>
 #include <sstream>
 #include <thread>
 
@@ -265,6 +268,89 @@ TEST(DaemonE2E, AudioIngestedOverUdpProducesFramesForThatStream) {
   EXPECT_EQ(d.wait(), 0);
 }
 
+namespace {
+// Sends samples [from, from + n) of the sample speech as UDP stream 7 from `first_sample` on,
+// 20 ms per datagram, START on the first (if `start`), END on the last (if `end`).
+void send_udp_speech(boost::asio::ip::udp::socket& sock, std::uint16_t port, std::size_t from, std::size_t n,
+                     std::uint64_t first_sample, std::uint32_t& seq, bool start, bool end) {
+  const boost::asio::ip::udp::endpoint to(boost::asio::ip::make_address("127.0.0.1"), port);
+  const auto& s = speech();
+  std::vector<std::int16_t> pcm(320);
+  for (std::size_t i = 0; i < n; i += 320, ++seq) {
+    for (std::size_t j = 0; j < 320; ++j) pcm[j] = static_cast<std::int16_t>(std::lrint(s[from + i + j] * 32767.0f));
+    behave::net::UdpAudioHeader h;
+    h.flags = (start && i == 0 ? behave::net::kUdpFlagStart : 0) | (end && i + 320 >= n ? behave::net::kUdpFlagEnd : 0);
+    h.stream_id = 7;
+    h.seq = seq;
+    h.sample_rate = 16000;
+    h.sample_count = 320;
+    h.first_sample = first_sample + i;
+    const auto dg = behave::net::encode_udp_audio(h, reinterpret_cast<const std::uint8_t*>(pcm.data()), 640);
+    sock.send_to(boost::asio::buffer(dg), to);
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+}
+
+// 2 s of stream 7, then a restart (`restart_at` = the first sample of the second part: 0 with
+// START, or a jump past udp_in.max_gap_s), then 2 s more with END: the subscriber must get both
+// epochs whole, hello / 60 frames / end each, in that order.
+void expect_restart_loses_nothing(bool with_start, std::uint64_t second_first_sample) {
+  Ports p;
+  Daemon d(config(p, {{"udp_in", {{"enabled", true}, {"bind", "127.0.0.1:" + std::to_string(p.udp_in)}}}}));
+  WsClient sub;
+  ASSERT_TRUE(sub.connect(p.http, "/v1/frames?stream=udp-7")) << sub.error();
+  (void)sub.read(5);  // the inactive hello
+  boost::asio::io_context io;
+  boost::asio::ip::udp::socket sock(io, boost::asio::ip::udp::v4());
+  std::uint32_t seq = 0;
+  send_udp_speech(sock, p.udp_in, 0, 32000, 0, seq, true, false);
+  send_udp_speech(sock, p.udp_in, 32000, 32000, second_first_sample, seq, with_start, true);
+  int ends = 0;
+  const auto msgs = read_until(sub, 20, [&](const json& m) { return m["type"] == "end" && ++ends == 2; });
+  std::vector<std::string> shape;  // "hello 1", "60 frames", "end 1", ...
+  std::size_t run = 0;
+  for (const auto& m : msgs) {
+    if (m["type"] == "frame") {
+      ++run;
+      continue;
+    }
+    if (run) shape.push_back(std::to_string(run) + " frames");
+    run = 0;
+    if (m["type"] == "hello") shape.push_back("hello " + std::to_string(m["stream"]["epoch"].get<int>()));
+    if (m["type"] == "end") shape.push_back("end " + std::to_string(m["epoch"].get<int>()));
+  }
+  const std::vector<std::string> want = {"hello 1", "60 frames", "end 1", "hello 2", "60 frames", "end 2"};
+  EXPECT_EQ(shape, want) << d.log();
+  EXPECT_EQ(d.log().find("stream_busy"), std::string::npos) << d.log();
+  d.signal(SIGTERM);
+  EXPECT_EQ(d.wait(), 0);
+}
+}  // namespace
+
+// A START mid-stream used to open the new epoch while the old one still computed: refused
+// with stream_busy, its datagrams counted ok and dropped (no hello, no frames, no end).
+TEST(DaemonE2E, AUdpStreamRestartedWithStartLosesNoAudio) { expect_restart_loses_nothing(true, 0); }
+
+// The same for a jump past udp_in.max_gap_s (1 s), which kernel drops cause under load.
+TEST(DaemonE2E, AUdpStreamThatJumpsPastMaxGapLosesNoAudio) { expect_restart_loses_nothing(false, 64000); }
+
+// A SIGHUP whose configuration path has become a FIFO without a writer used to block the main
+// loop in open(), and SIGTERM with it.
+TEST(DaemonE2E, SighupOnAFifoIsRefusedAndSigtermStillStops) {
+  Ports p;
+  Daemon d(config(p));
+  fs::remove(d.config_path());
+  ASSERT_EQ(::mkfifo(d.config_path().c_str(), 0600), 0);
+  d.signal(SIGHUP);
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+  while (d.log().find("not a regular file") == std::string::npos && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  EXPECT_NE(d.log().find("not a regular file"), std::string::npos) << d.log();
+  EXPECT_EQ(http_get(p.http, "/healthz").status, 200) << d.log();
+  d.signal(SIGTERM);
+  EXPECT_EQ(d.wait(5), 0) << d.log();
+}
+
 TEST(DaemonE2E, GretaZeroMqSubscriberGetsHeaderAndDataAsProtocolsSays) {
   Ports p;
   Daemon d(config(p, {{"source", {{"mode", "file"}, {"file", {{"path", kSample}, {"loop", true}, {"paced", true}}}}}}));
@@ -363,6 +449,47 @@ TEST(DaemonE2E, CsvOutRecordsTheStreamAsOpenFaceAndGreta25Files) {
   EXPECT_EQ(gr[0], behave::core::greta_csv_columns());
   d.signal(SIGTERM);
   EXPECT_EQ(d.wait(), 0) << d.log();
+  fs::remove_all(fs::path(dir).parent_path());
+}
+
+// The CSV recorder on a full disk (RLIMIT_FSIZE, inherited by the daemon): the write error is
+// named with the file and the system's reason, counted, the stream's recording stops, and the
+// stream itself and the daemon go on (SIGXFSZ used to kill it). A second stream still gets all
+// its frames.
+TEST(DaemonE2E, CsvRecorderOnAFullDiskStopsAndTheStreamGoesOn) {
+  Ports p;
+  const std::string dir = temp_dir("csvfull") + "/rec";
+  constexpr rlim_t kLimit = 16 * 1024;  // the log stays far below it; 20 s of OpenFace rows (≈ 190 KB) do not
+  rlimit old{};
+  ASSERT_EQ(::getrlimit(RLIMIT_FSIZE, &old), 0);
+  rlimit lim = old;
+  lim.rlim_cur = kLimit;
+  ASSERT_EQ(::setrlimit(RLIMIT_FSIZE, &lim), 0);
+  std::unique_ptr<Daemon> d;
+  try {
+    d = std::make_unique<Daemon>(config(p, {{"csv_out", {{"dir", dir}, {"openface", true}, {"greta25", false}}},
+                                            {"log", {{"level", "warn"}}}}));
+  } catch (...) {
+    ::setrlimit(RLIMIT_FSIZE, &old);
+    throw;
+  }
+  ASSERT_EQ(::setrlimit(RLIMIT_FSIZE, &old), 0);  // only the daemon keeps the limit
+  const std::vector<json> frames = ingest_frames(p.http, "long", 20.0, 30);
+  EXPECT_EQ(frames.size(), 600u) << d->log();
+  // The recorder gets the frames at 30 fps (the release clock): the limit is reached after ≈ 2 s.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(15);
+  while (d->log().find("write failed") == std::string::npos && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  EXPECT_NE(d->log().find("long-1.openface.csv: write failed (File too large); recording of this stream stopped"),
+            std::string::npos)
+      << d->log();
+  EXPECT_LE(fs::file_size(dir + "/long-1.openface.csv"), kLimit);
+  const std::string metrics = http_get(p.http, "/metrics").body;
+  EXPECT_NE(metrics.find("behave_csv_write_errors_total 1"), std::string::npos) << metrics;
+  EXPECT_EQ(ingest_frames(p.http, "after", 1.0, 20).size(), 30u);  // the daemon goes on (1 s: ≈ 9 KB of rows)
+  EXPECT_EQ(http_get(p.http, "/healthz").status, 200);
+  d->signal(SIGTERM);
+  EXPECT_EQ(d->wait(), 0) << d->log();
   fs::remove_all(fs::path(dir).parent_path());
 }
 

@@ -610,7 +610,7 @@ std::map<std::string, Entry> build_registry() {
   add("/source/mic/sample_rate",
       {48000, json::object(), mic_reaches, "", mic_only, "closest real: the value reaches the MicConfig that behaved's MicSource gets"});
   add("/source/mic/reopen_backoff_s",
-      {2.0, json::object(), mic_reaches, "", mic_only, "closest real: the value reaches the MicConfig that behaved's MicSource gets"});
+      {0.4, json::object(), mic_reaches, "", mic_only, "closest real: the value reaches the MicConfig that behaved's MicSource gets"});
   add("/source/mic/reopen_backoff_max_s",
       {60.0, json::object(), mic_reaches, "", mic_only, "closest real: the value reaches the MicConfig that behaved's MicSource gets"});
   const std::string x3 = std::string(BEHAVE_SOURCE_DIR) + "/tests/data/libri_0880.wav";

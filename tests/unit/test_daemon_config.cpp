@@ -130,8 +130,8 @@ TEST(DaemonConfigDefaults, EqualTheDocumentedValues) {
   EXPECT_TRUE(c.source.mic.enabled);
   EXPECT_EQ(c.source.mic.device, "");
   EXPECT_EQ(c.source.mic.sample_rate, 0);
-  EXPECT_EQ(c.source.mic.reopen_backoff_s, 1.0);
-  EXPECT_EQ(c.source.mic.reopen_backoff_max_s, 30.0);
+  EXPECT_EQ(c.source.mic.reopen_backoff_s, 0.25);
+  EXPECT_EQ(c.source.mic.reopen_backoff_max_s, 0.5);
   EXPECT_EQ(c.source.file.path, "");
   EXPECT_TRUE(c.source.file.loop);
   EXPECT_TRUE(c.source.file.paced);
@@ -282,7 +282,7 @@ TEST(DaemonConfigRoundTrip, EveryValueChanged) {
           {"peak", 3.5}, {"shoulder", 2.0}}}}},
       {"source",
        {{"mode", "file"},
-        {"mic", {{"enabled", false}, {"device", "hw:1,0"}, {"sample_rate", 48000}, {"reopen_backoff_s", 0.5},
+        {"mic", {{"enabled", false}, {"device", "hw:1,0"}, {"sample_rate", 48000}, {"reopen_backoff_s", 0.3},
                  {"reopen_backoff_max_s", 10.0}}},
         {"file", {{"path", audio}, {"loop", false}, {"paced", false}}},
         {"fallback_file", ""}}},
@@ -587,8 +587,8 @@ TEST(DaemonConfigErrors, CrossFieldChecks) {
   EXPECT_EQ(parse_error(with("/inference/lookahead_ms", 3800)),
             "behaved.json: inference.lookahead_ms = 3800 (114 frames) with inference.hop_frames = 9: look-ahead + hop must be "
             "at most the 120-frame window, i.e. lookahead_ms <= 3700");
-  EXPECT_EQ(parse_error(with("/source/mic/reopen_backoff_max_s", 0.5)),
-            "behaved.json: source.mic.reopen_backoff_max_s = 0.5: must be at least source.mic.reopen_backoff_s = 1");
+  EXPECT_EQ(parse_error(with("/source/mic/reopen_backoff_max_s", 0.2)),
+            "behaved.json: source.mic.reopen_backoff_max_s = 0.2: must be at least source.mic.reopen_backoff_s = 0.25");
   EXPECT_EQ(parse_error(with("/udp_in/jitter_ms", 1000, with("/udp_in/max_gap_s", 1.0))),
             "behaved.json: udp_in.max_gap_s = 1: must be longer than udp_in.jitter_ms = 1000 ms");
   json sg = with("/smoothing/head", {{"filter", "sg_causal"}, {"window", 7}, {"order", 7}});

@@ -54,7 +54,7 @@ struct MicConfig {
   bool enabled = true;
   std::string device;  // PortAudio input: "" = the default device, a number = index, else a name
   int sample_rate = 0;  // 0 = the device's default rate
-  double reopen_backoff_s = 1.0, reopen_backoff_max_s = 30.0;
+  double reopen_backoff_s = 0.25, reopen_backoff_max_s = 0.5;  // frames again within 2 s of the device's return
   bool operator==(const MicConfig&) const = default;
 };
 
