@@ -91,8 +91,17 @@ std::string check_zmq_tcp_endpoint(const std::string& t) {
   const std::string rest = t.substr(scheme.size());
   if (rest.rfind("*:", 0) == 0) return check_port(rest.substr(2), false);
   // host:* asks ZeroMQ for an ephemeral port (tests; the bound endpoint is logged).
-  if (rest.size() > 2 && rest.compare(rest.size() - 2, 2, ":*") == 0) return check_host_port(rest.substr(0, rest.size() - 2) + ":1", false);
-  return check_host_port(rest, false);
+  const bool ephemeral = rest.size() > 2 && rest.compare(rest.size() - 2, 2, ":*") == 0;
+  const std::string hp = ephemeral ? rest.substr(0, rest.size() - 2) + ":1" : rest;
+  if (std::string why = check_host_port(hp, false); !why.empty()) return why;
+  // A PUB binds: ZeroMQ resolves no host names there ("localhost" fails at start-up with "No such
+  // device"), so the configuration takes what it can bind: an IP address.
+  std::string host = hp.substr(0, hp.rfind(':'));
+  if (!host.empty() && host.front() == '[') host = host.substr(1, host.size() - 2);
+  in_addr a4{};
+  if (inet_pton(AF_INET, host.c_str(), &a4) != 1 && !valid_ipv6(host))
+    return "\"" + host + "\" is a host name: the PUB binds an IP address (e.g. tcp://127.0.0.1:5000) or * (all interfaces)";
+  return "";
 }
 
 HostPort split_host_port(const std::string& t) {

@@ -383,7 +383,7 @@ TEST(DaemonConfigRoundTrip, ValidBoundaryValues) {
            {"/udp_in/bind", "[::1]:0"},
            {"/udp_out/targets", json::array()},
            {"/greta/zmq/endpoint", "tcp://[::1]:5000"},
-           {"/greta/zmq/endpoint", "tcp://localhost:65535"},
+           {"/greta/zmq/endpoint", "tcp://127.0.0.1:65535"},
            {"/outputs/source", "tts-1.a_B"},
            {"/outputs/source", std::string(32, 'x')},
            {"/inference/seed", 9223372036854775807LL},
@@ -601,7 +601,10 @@ TEST(DaemonConfigErrors, CrossFieldChecks) {
   EXPECT_EQ(parse_error(with("/smoothing/head", {{"filter", "butter2"}, {"window", 7}, {"order", 7}})), "");
   EXPECT_EQ(parse_error(with("/greta/zmq/endpoint", "tcp://*:8765")),
             "behaved.json: greta.zmq.endpoint = \"tcp://*:8765\": TCP port 8765 is also http.port on http.bind = \"127.0.0.1\"");
-  EXPECT_CONTAINS(parse_error(with("/greta/zmq/endpoint", "tcp://localhost:8765")), "is also http.port");
+  EXPECT_CONTAINS(parse_error(with("/greta/zmq/endpoint", "tcp://127.0.0.1:8765")), "is also http.port");
+  // A host name passed --check-config and then failed to bind ("No such device"): refused here.
+  EXPECT_CONTAINS(parse_error(with("/greta/zmq/endpoint", "tcp://localhost:5000")),
+                  "\"localhost\" is a host name: the PUB binds an IP address");
   EXPECT_EQ(parse_error(with("/greta/zmq/endpoint", "tcp://[::1]:8765")), "");  // another address family
   json loop = with("/udp_in/enabled", true);
   loop["udp_out"] = {{"enabled", true}, {"targets", {"127.0.0.1:8767"}}};
@@ -663,6 +666,10 @@ TEST(DaemonConfigAddresses, HostsAndEndpoints) {
   EXPECT_EQ(check_zmq_tcp_endpoint("tcp://*:5000"), "");
   EXPECT_NE(check_zmq_tcp_endpoint("tcp://*:*"), "");
   EXPECT_NE(check_zmq_tcp_endpoint("tcp://"), "");
+  EXPECT_EQ(check_zmq_tcp_endpoint("tcp://127.0.0.1:*"), "");
+  EXPECT_EQ(check_zmq_tcp_endpoint("tcp://[::1]:5000"), "");
+  EXPECT_NE(check_zmq_tcp_endpoint("tcp://localhost:5000"), "");
+  EXPECT_NE(check_zmq_tcp_endpoint("tcp://localhost:*"), "");
   const HostPort hp = split_host_port("[::1]:8766");
   EXPECT_EQ(hp.host, "::1");
   EXPECT_EQ(hp.port, 8766);
