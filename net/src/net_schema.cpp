@@ -119,7 +119,7 @@ const Schema<GretaZmqConfig>& greta_zmq_schema() {
     t.add(boolean<O>({"greta", "zmq", "enabled"}, &O::enabled, "the ZeroMQ PUB for Greta's \"OpenFace2 Output Stream Reader\""));
     t.add(text<O>({"greta", "zmq", "endpoint"}, &O::endpoint, 256, true,
                   "where the PUB binds: tcp://IP:port, tcp://*:port (all interfaces) or tcp://IP:* (an ephemeral port); no host names",
-                  &check_zmq_tcp_endpoint, "tcp://host:port"));
+                  &check_zmq_tcp_endpoint, "tcp://IP:port"));
     t.add(number<O>({"greta", "zmq", "header_interval_s"}, &O::header_interval_s, 0.1, 60.0, "the HEADER message is repeated this often, s"));
     t.add(choice<O>({"greta", "zmq", "au_c"}, &O::au_c, {"ones", "threshold"}, "AU*_c: all 1, or 1 iff AU_r >= 1.0"));
     t.add(boolean<O>({"greta", "zmq", "invert_gaze_y"}, &O::invert_gaze_y, "negate gaze_*_y and gaze_angle_y (protocols.md §4.1 note 6)"));
