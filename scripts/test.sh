@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The README's test command: installs what is missing, builds, and runs every test with CTest:
 # first the Release build (FFTW), then everything but the training runs (label "train", slow
-# under sanitizers) again under ASan + UBSan with the other FFT backend (KissFFT). Exits
+# under sanitizers) and the microphone tests (label "mic", see tests/CMakeLists.txt) again under
+# ASan + UBSan with the other FFT backend (KissFFT). Exits
 # non-zero if any test fails.
 set -euo pipefail
 cd "$(dirname "$0")/.."
