@@ -131,7 +131,7 @@ target_include_directories(test_net_http PRIVATE ${CMAKE_SOURCE_DIR}/net/src ${C
 
 # behaved links neither core/train nor core/eval: none of their symbols is in its binary.
 add_test(NAME build.DaemonLinksNeitherTrainerNorEvaluation
-         COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/build/daemon_links.sh $<TARGET_FILE:behaved> $<TARGET_FILE:behave>)
+         COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/linkage/daemon_links.sh $<TARGET_FILE:behaved> $<TARGET_FILE:behave>)
 set_tests_properties(build.DaemonLinksNeitherTrainerNorEvaluation PROPERTIES LABELS "cli")
 
 # The unit file's hardening: systemd-analyze's exposure score (0 = locked down, 10 = none) must

@@ -123,6 +123,29 @@ std::vector<json> ingest_frames(std::uint16_t port, const std::string& id, doubl
     if (m["type"] == "frame") frames.push_back(std::move(m));
   return frames;
 }
+
+// Sends samples [from, from + n) of the sample speech as UDP stream 7 from `first_sample` on,
+// 20 ms per datagram, START on the first (if `start`), END on the last (if `end`).
+void send_udp_speech(boost::asio::ip::udp::socket& sock, std::uint16_t port, std::size_t from, std::size_t n,
+                     std::uint64_t first_sample, std::uint32_t& seq, bool start, bool end) {
+  const boost::asio::ip::udp::endpoint to(boost::asio::ip::make_address("127.0.0.1"), port);
+  const auto& s = speech();
+  std::vector<std::int16_t> pcm(320);
+  for (std::size_t i = 0; i < n; i += 320, ++seq) {
+    for (std::size_t j = 0; j < 320; ++j) pcm[j] = static_cast<std::int16_t>(std::lrint(s[from + i + j] * 32767.0f));
+    behave::net::UdpAudioHeader h;
+    h.flags = (start && i == 0 ? behave::net::kUdpFlagStart : 0) | (end && i + 320 >= n ? behave::net::kUdpFlagEnd : 0);
+    h.stream_id = 7;
+    h.seq = seq;
+    h.sample_rate = 16000;
+    h.sample_count = 320;
+    h.first_sample = first_sample + i;
+    const auto dg = behave::net::encode_udp_audio(h, reinterpret_cast<const std::uint8_t*>(pcm.data()), 640);
+    sock.send_to(boost::asio::buffer(dg), to);
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+}
+
 }  // namespace
 
 TEST(DaemonE2E, AFileSourceSubscriberGetsHelloThenFramesAt30Fps) {
@@ -236,24 +259,8 @@ TEST(DaemonE2E, AudioIngestedOverUdpProducesFramesForThatStream) {
   (void)sub.read(5);  // the inactive hello
   boost::asio::io_context io;
   boost::asio::ip::udp::socket sock(io, boost::asio::ip::udp::v4());
-  const boost::asio::ip::udp::endpoint to(boost::asio::ip::make_address("127.0.0.1"), p.udp_in);
-  const auto& s = speech();
-  const std::size_t n = 32000;  // 2 s
-  std::vector<std::int16_t> pcm(320);
   std::uint32_t seq = 0;
-  for (std::size_t i = 0; i < n; i += 320, ++seq) {
-    for (std::size_t j = 0; j < 320; ++j) pcm[j] = static_cast<std::int16_t>(std::lrint(s[i + j] * 32767.0f));
-    behave::net::UdpAudioHeader h;
-    h.flags = i == 0 ? behave::net::kUdpFlagStart : (i + 320 >= n ? behave::net::kUdpFlagEnd : 0);
-    h.stream_id = 7;
-    h.seq = seq;
-    h.sample_rate = 16000;
-    h.sample_count = 320;
-    h.first_sample = i;
-    const auto dg = behave::net::encode_udp_audio(h, reinterpret_cast<const std::uint8_t*>(pcm.data()), 640);
-    sock.send_to(boost::asio::buffer(dg), to);
-    std::this_thread::sleep_for(std::chrono::milliseconds(2));
-  }
+  send_udp_speech(sock, p.udp_in, 0, 32000, 0, seq, true, true);  // 2 s, START … END
   const auto msgs = read_until(sub, 20, [](const json& m) { return m["type"] == "end"; });
   ASSERT_FALSE(msgs.empty());
   EXPECT_EQ(msgs.front()["type"], "hello");
@@ -269,28 +276,6 @@ TEST(DaemonE2E, AudioIngestedOverUdpProducesFramesForThatStream) {
 }
 
 namespace {
-// Sends samples [from, from + n) of the sample speech as UDP stream 7 from `first_sample` on,
-// 20 ms per datagram, START on the first (if `start`), END on the last (if `end`).
-void send_udp_speech(boost::asio::ip::udp::socket& sock, std::uint16_t port, std::size_t from, std::size_t n,
-                     std::uint64_t first_sample, std::uint32_t& seq, bool start, bool end) {
-  const boost::asio::ip::udp::endpoint to(boost::asio::ip::make_address("127.0.0.1"), port);
-  const auto& s = speech();
-  std::vector<std::int16_t> pcm(320);
-  for (std::size_t i = 0; i < n; i += 320, ++seq) {
-    for (std::size_t j = 0; j < 320; ++j) pcm[j] = static_cast<std::int16_t>(std::lrint(s[from + i + j] * 32767.0f));
-    behave::net::UdpAudioHeader h;
-    h.flags = (start && i == 0 ? behave::net::kUdpFlagStart : 0) | (end && i + 320 >= n ? behave::net::kUdpFlagEnd : 0);
-    h.stream_id = 7;
-    h.seq = seq;
-    h.sample_rate = 16000;
-    h.sample_count = 320;
-    h.first_sample = first_sample + i;
-    const auto dg = behave::net::encode_udp_audio(h, reinterpret_cast<const std::uint8_t*>(pcm.data()), 640);
-    sock.send_to(boost::asio::buffer(dg), to);
-    std::this_thread::sleep_for(std::chrono::milliseconds(2));
-  }
-}
-
 // 2 s of stream 7, then a restart (`restart_at` = the first sample of the second part: 0 with
 // START, or a jump past udp_in.max_gap_s), then 2 s more with END: the subscriber must get both
 // epochs whole, hello / 60 frames / end each, in that order.

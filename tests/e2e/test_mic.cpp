@@ -67,6 +67,13 @@ std::vector<json> read_until(WsClient& ws, double timeout_s, const std::function
   return out;
 }
 
+// Seconds until the subscriber's first frame (-1 if none within timeout_s).
+double first_frame_after(WsClient& sub, double timeout_s) {
+  const auto t0 = Clock::now();
+  const auto msgs = read_until(sub, timeout_s, [](const json& m) { return m["type"] == "frame"; });
+  return !msgs.empty() && msgs.back()["type"] == "frame" ? since(t0) : -1;
+}
+
 std::size_t count_frames(const std::vector<json>& msgs) {
   std::size_t n = 0;
   for (const auto& m : msgs) n += m["type"] == "frame";
@@ -105,11 +112,8 @@ TEST_P(MicCapture, SpeechFromTheVirtualDeviceBecomesFrames) {
   EXPECT_EQ(hello["stream"]["sample_rate"], rate);
   EXPECT_TRUE(hello["stream"]["active"].get<bool>());
   // The device's start-up (PulseAudio's first periods, then D), then 2 s of silence, then speech.
-  const auto t_start = Clock::now();
-  const auto first = read_until(sub, 5.0, [](const json& m) { return m["type"] == "frame"; });
-  ASSERT_FALSE(first.empty());
-  ASSERT_EQ(first.back()["type"], "frame");
-  const double start_s = since(t_start);
+  const double start_s = first_frame_after(sub, 5);
+  ASSERT_GE(start_s, 0) << d.log();
   const auto quiet = read_until(sub, 2.0, [](const json&) { return false; });
   pulse.play(kSample);
   (void)read_until(sub, 1.0, [](const json&) { return false; });  // D and the player's start
@@ -143,12 +147,9 @@ TEST(MicFaults, DeviceLossIsLoggedReportedAndRecovered) {
   Daemon d(mic_config(port, 16000));
   WsClient sub;
   ASSERT_TRUE(sub.connect(port, "/v1/frames?stream=mic")) << sub.error();
-  // The device's own start-up: from the hello to the first frame (PulseAudio's first periods and
-  // D). A return cannot be faster than that.
-  const auto t_open = Clock::now();
-  const auto first = read_until(sub, 5, [](const json& m) { return m["type"] == "frame"; });
-  ASSERT_FALSE(first.empty());
-  const double startup = since(t_open);
+  // The device's own start-up (PulseAudio's first periods and D), then 1 s of steady capture.
+  const double startup = first_frame_after(sub, 5);
+  ASSERT_GE(startup, 0) << d.log();
   (void)read_until(sub, 1.0, [](const json&) { return false; });
   const auto t_kill = Clock::now();
   pulse.kill();
@@ -198,10 +199,9 @@ TEST(MicFaults, AStalledCaptureIsDetectedAndRecovered) {
   Daemon d(mic_config(port, 16000));
   WsClient sub;
   ASSERT_TRUE(sub.connect(port, "/v1/frames?stream=mic")) << sub.error();
-  const auto t_open = Clock::now();
-  const auto first = read_until(sub, 5, [](const json& m) { return m["type"] == "frame"; });
-  ASSERT_FALSE(first.empty());
-  const double startup = since(t_open);
+  // The device's own start-up (PulseAudio's first periods and D), then 1 s of steady capture.
+  const double startup = first_frame_after(sub, 5);
+  ASSERT_GE(startup, 0) << d.log();
   (void)read_until(sub, 1.0, [](const json&) { return false; });
   pulse.freeze(true);
   const double detected = time_until([&] { return d.log().find("capture stalled") != std::string::npos; }, 5);
@@ -241,8 +241,7 @@ TEST(MicFaults, SigtermDuringTheReopenWaitStopsAtOnce) {
   Daemon d(mic_config(port, 16000, 10.0, 10.0));
   WsClient sub;  // the capture running steadily first (a kill during its start-up: see CMakeLists)
   ASSERT_TRUE(sub.connect(port, "/v1/frames?stream=mic")) << sub.error();
-  const auto first = read_until(sub, 5, [](const json& m) { return m["type"] == "frame"; });
-  ASSERT_FALSE(first.empty());
+  ASSERT_GE(first_frame_after(sub, 5), 0) << d.log();
   pulse.kill();
   ASSERT_GE(time_until([&] { return d.log().find("microphone lost") != std::string::npos; }, 3), 0) << d.log();
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
