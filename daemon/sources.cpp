@@ -292,7 +292,6 @@ void MicSource::run() {
           spdlog::warn("microphone lost: {}; reopening every {:.2f}-{:.2f} s", why, o_.reopen_backoff_s, o_.reopen_backoff_max_s);
           set_problem("microphone lost: " + why);
           m_.add("behave_mic_lost_total", "", 1, "Times the microphone was lost or stalled");
-          lost_ = true;
           // What the callback had captured still belongs to this stream.
           for (std::size_t n; (n = ring_.read(buf.data(), buf.size())) > 0;) p_.push(*stream_, buf.data(), n);
           p_.close(*stream_, "device_lost");  // protocols.md's reason for a stall as for a loss; the log says which
@@ -316,7 +315,6 @@ void MicSource::run() {
           if (stream_) {
             spdlog::info("microphone back after {} attempt(s)", attempts);
             set_problem("");
-            lost_ = false;
             backoff = o_.reopen_backoff_s;
           } else {
             spdlog::warn("microphone: stream mic: {}", err);

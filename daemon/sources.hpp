@@ -66,7 +66,6 @@ class MicSource {
   ~MicSource();
   void start();  // opens the device (throws std::runtime_error naming it when it cannot)
   void stop();
-  bool device_lost() const { return lost_; }
   // True if stop() left the capture thread blocked in the audio library (the process must then
   // end with _Exit: the library's exit handlers would wait for that thread).
   bool abandoned() const { return abandoned_; }
@@ -92,7 +91,7 @@ class MicSource {
   bool announced_ = false;  // the device's first opening is logged at info, reopenings at debug
   SpscRing ring_;
   std::atomic<std::uint64_t> overruns_{0};
-  std::atomic<bool> stop_{false}, lost_{false}, pa_error_{false}, exited_{false};
+  std::atomic<bool> stop_{false}, exited_{false};
   bool abandoned_ = false;
   // stop() wakes the reopen wait at once.
   std::mutex wait_mu_;
