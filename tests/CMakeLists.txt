@@ -95,13 +95,13 @@ target_include_directories(test_e2e PRIVATE net)
 add_dependencies(test_e2e behaved)
 
 # The microphone path on a real (virtual) capture device: a private PulseAudio server per test.
-# Label "mic": the ASan run leaves it out. Under ASan, a server killed while the capture stream is
+# Label "mic" (one label: behave_test passes a single label to gtest_discover_tests), which the ASan run leaves out. Under ASan, a server killed while the capture stream is
 # starting sent PortAudio's ALSA thread into a loop of "Expression ... failed" lines (10^8 in
 # minutes) that the daemon did not detect (issue 14, open).
 behave_test(test_mic
   SOURCES e2e/test_mic.cpp
   LIBS behave_ws_client nlohmann_json::nlohmann_json Boost::boost
-  LABELS "e2e;mic")
+  LABELS "mic")
 target_include_directories(test_mic PRIVATE net)
 add_dependencies(test_mic behaved)
 
