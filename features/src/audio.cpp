@@ -4,11 +4,13 @@
 #include <sndfile.h>
 #include <soxr.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 
 #include "behave/features/extractor.hpp"
 
@@ -44,6 +46,60 @@ std::string major_name(int format) {
   return "audio";
 }
 
+// libsndfile 1.2 (up to 1.2.2 at least, upstream issue #1118) loops forever inside sf_open on a
+// WAV whose LIST chunk holds a subchunk larger than the LIST itself. Before libsndfile sees a
+// RIFF/RIFX/RF64 WAVE file, its chunks are walked here and such a file is refused, naming the
+// byte. `read(offset, n, out)` reads up to n bytes at offset and returns how many it read.
+template <class Read>
+std::string riff_problem(std::uint64_t size, Read&& read) {
+  unsigned char h[12];
+  if (size < 12 || read(0, 12, h) != 12) return {};
+  const bool riff = std::memcmp(h, "RIFF", 4) == 0, rifx = std::memcmp(h, "RIFX", 4) == 0,
+             rf64 = std::memcmp(h, "RF64", 4) == 0;
+  if (!(riff || rifx || rf64) || std::memcmp(h + 8, "WAVE", 4) != 0) return {};
+  const auto u32 = [&](const unsigned char* b) {
+    return rifx ? (std::uint32_t{b[0]} << 24) | (std::uint32_t{b[1]} << 16) | (std::uint32_t{b[2]} << 8) | b[3]
+                : (std::uint32_t{b[3]} << 24) | (std::uint32_t{b[2]} << 16) | (std::uint32_t{b[1]} << 8) | b[0];
+  };
+  constexpr std::uint64_t kMaxList = std::uint64_t{16} << 20;  // metadata, not audio
+  constexpr int kMaxChunks = 10000;
+  std::uint64_t rf64_data = 0;
+  std::uint64_t pos = 12;
+  std::vector<unsigned char> list;
+  for (int chunks = 0; pos + 8 <= size; ++chunks) {
+    if (chunks == kMaxChunks) return "more than " + std::to_string(kMaxChunks) + " RIFF chunks (not a WAV file)";
+    unsigned char c[8];
+    if (read(pos, 8, c) != 8) return {};
+    std::uint64_t sz = u32(c + 4);
+    const std::uint64_t body = pos + 8;
+    if (rf64 && std::memcmp(c, "ds64", 4) == 0 && sz >= 16) {
+      unsigned char d[16];
+      if (read(body, 16, d) == 16)
+        for (int i = 7; i >= 0; --i) rf64_data = (rf64_data << 8) | d[8 + i];
+    }
+    if (rf64 && std::memcmp(c, "data", 4) == 0 && sz == 0xFFFFFFFFu) sz = rf64_data;
+    if (std::memcmp(c, "LIST", 4) == 0) {
+      if (sz > size - body)
+        return "byte " + std::to_string(pos) + ": LIST chunk of " + std::to_string(sz) +
+               " bytes runs past the end of the file (" + std::to_string(size) + " bytes)";
+      if (sz > kMaxList)
+        return "byte " + std::to_string(pos) + ": LIST chunk of " + std::to_string(sz) + " bytes (metadata over " +
+               std::to_string(kMaxList >> 20) + " MiB)";
+      list.resize(static_cast<std::size_t>(sz));
+      if (read(body, sz, list.data()) != sz) return {};
+      for (std::uint64_t p = 4; p + 8 <= sz;) {  // after the list type ("INFO", "adtl")
+        const std::uint64_t sub = u32(list.data() + p + 4);
+        if (sub > sz - p - 8)
+          return "byte " + std::to_string(body + p) + ": LIST subchunk of " + std::to_string(sub) +
+                 " bytes runs past its LIST chunk (" + std::to_string(sz - p - 8) + " bytes left)";
+        p += 8 + sub + (sub & 1);
+      }
+    }
+    pos = body + sz + (sz & 1);
+  }
+  return {};
+}
+
 // The libsndfile handle, closed on every path.
 struct SndFile {
   SNDFILE* f = nullptr;
@@ -53,16 +109,8 @@ struct SndFile {
   }
 };
 
-void open_checked(const std::string& path, SndFile& sf) {
-  std::error_code ec;
-  if (!std::filesystem::exists(path, ec)) throw AudioError(path + ": no such file");
-  if (std::filesystem::is_directory(path, ec)) throw AudioError(path + ": is a directory, not an audio file");
-  {
-    std::ifstream probe(path, std::ios::binary);
-    if (!probe) throw AudioError(path + ": cannot be read: " + std::strerror(errno));
-    if (probe.peek() == std::ifstream::traits_type::eof()) throw AudioError(path + ": empty file (0 bytes)");
-  }
-  sf.f = sf_open(path.c_str(), SFM_READ, &sf.info);
+// The checks every opened file gets, whatever it was opened from.
+void check_opened(const std::string& path, SndFile& sf) {
   if (!sf.f) {
     throw AudioError(path + ": not a readable audio file (" + sf_strerror(nullptr) + ")");
   }
@@ -75,6 +123,55 @@ void open_checked(const std::string& path, SndFile& sf) {
                      std::to_string(kMinInputRateHz) + "-" + std::to_string(kMaxInputRateHz) + " Hz");
   if (sf.info.frames <= 0) throw AudioError(path + ": contains no audio samples");
 }
+
+void open_checked(const std::string& path, SndFile& sf) {
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) throw AudioError(path + ": no such file");
+  if (std::filesystem::is_directory(path, ec)) throw AudioError(path + ": is a directory, not an audio file");
+  {
+    std::ifstream probe(path, std::ios::binary);
+    if (!probe) throw AudioError(path + ": cannot be read: " + std::strerror(errno));
+    if (probe.peek() == std::ifstream::traits_type::eof()) throw AudioError(path + ": empty file (0 bytes)");
+  }
+  {
+    std::ifstream in(path, std::ios::binary);
+    const auto size = static_cast<std::uint64_t>(std::filesystem::file_size(path, ec));
+    const std::string why = riff_problem(size, [&](std::uint64_t off, std::uint64_t n, unsigned char* out) {
+      in.clear();
+      in.seekg(static_cast<std::streamoff>(off));
+      in.read(reinterpret_cast<char*>(out), static_cast<std::streamsize>(n));
+      return static_cast<std::uint64_t>(in.gcount());
+    });
+    if (!why.empty()) throw AudioError(path + ": malformed WAV file: " + why);
+  }
+  sf.f = sf_open(path.c_str(), SFM_READ, &sf.info);
+  check_opened(path, sf);
+}
+
+// libsndfile's virtual I/O over a read-only buffer.
+struct MemoryFile {
+  const unsigned char* data = nullptr;
+  sf_count_t size = 0, pos = 0;
+};
+sf_count_t mem_length(void* u) { return static_cast<MemoryFile*>(u)->size; }
+sf_count_t mem_seek(sf_count_t offset, int whence, void* u) {
+  auto* m = static_cast<MemoryFile*>(u);
+  sf_count_t base = whence == SEEK_SET ? 0 : whence == SEEK_CUR ? m->pos : m->size;
+  // As lseek: before the start is an error, past the end is allowed (reads there return 0).
+  if (offset < -base || offset > std::numeric_limits<sf_count_t>::max() - base) return -1;
+  m->pos = base + offset;
+  return m->pos;
+}
+sf_count_t mem_read(void* ptr, sf_count_t count, void* u) {
+  auto* m = static_cast<MemoryFile*>(u);
+  if (count <= 0 || m->pos >= m->size) return 0;
+  const sf_count_t n = std::min(count, m->size - m->pos);
+  if (n > 0) std::memcpy(ptr, m->data + m->pos, static_cast<std::size_t>(n));
+  m->pos += n;
+  return n;
+}
+sf_count_t mem_write(const void*, sf_count_t, void*) { return 0; }
+sf_count_t mem_tell(void* u) { return static_cast<MemoryFile*>(u)->pos; }
 
 // A WAV file whose data chunk claims more bytes than the file holds is truncated; libsndfile
 // reads what is there and only notes it in its log.
@@ -106,9 +203,9 @@ AudioInfo probe_audio(const std::string& path) {
   return to_info(path, sf);
 }
 
-std::vector<float> load_audio(const std::string& path, AudioInfo* info_out) {
-  SndFile sf;
-  open_checked(path, sf);
+namespace {
+
+std::vector<float> decode_opened(const std::string& path, SndFile& sf, AudioInfo* info_out) {
   check_truncation(path, sf);
   const AudioInfo info = to_info(path, sf);
   if (info_out) *info_out = info;
@@ -173,6 +270,32 @@ std::vector<float> load_audio(const std::string& path, AudioInfo* info_out) {
   rs.process(mono.data(), mono.size(), out);
   rs.flush(out);
   return out;
+}
+
+}  // namespace
+
+std::vector<float> load_audio(const std::string& path, AudioInfo* info_out) {
+  SndFile sf;
+  open_checked(path, sf);
+  return decode_opened(path, sf, info_out);
+}
+
+std::vector<float> load_audio_memory(const void* data, std::size_t size, const std::string& label,
+                                     AudioInfo* info_out) {
+  if (size == 0) throw AudioError(label + ": empty file (0 bytes)");
+  const auto* bytes = static_cast<const unsigned char*>(data);
+  const std::string why = riff_problem(size, [&](std::uint64_t off, std::uint64_t n, unsigned char* out) {
+    const std::uint64_t k = off >= size ? 0 : std::min<std::uint64_t>(n, size - off);
+    if (k > 0) std::memcpy(out, bytes + off, static_cast<std::size_t>(k));
+    return k;
+  });
+  if (!why.empty()) throw AudioError(label + ": malformed WAV file: " + why);
+  MemoryFile mf{bytes, static_cast<sf_count_t>(size), 0};
+  SF_VIRTUAL_IO io{mem_length, mem_seek, mem_read, mem_write, mem_tell};
+  SndFile sf;
+  sf.f = sf_open_virtual(&io, SFM_READ, &sf.info, &mf);
+  check_opened(label, sf);
+  return decode_opened(label, sf, info_out);
 }
 
 struct Resampler::Impl {

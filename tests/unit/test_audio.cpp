@@ -5,6 +5,8 @@
 
 #include <cmath>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 
 #include "behave/features/audio.hpp"
 #include "behave/features/extractor.hpp"
@@ -102,4 +104,113 @@ TEST(Audio, StreamingResamplerEqualsOneShot) {
   b.flush(chunked);
   ASSERT_EQ(whole.size(), chunked.size());
   for (std::size_t i = 0; i < whole.size(); ++i) ASSERT_NEAR(whole[i], chunked[i], 1e-6) << i;
+}
+
+namespace {
+std::vector<unsigned char> read_bytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+void put_u32(std::vector<unsigned char>& b, std::uint32_t v) {
+  for (int i = 0; i < 4; ++i) b.push_back(static_cast<unsigned char>(v >> (8 * i)));
+}
+void put_id(std::vector<unsigned char>& b, const char* id) { b.insert(b.end(), id, id + 4); }
+// A 16 kHz mono 16-bit WAV of `n` samples with `list` (a whole LIST chunk, or nothing) after fmt.
+std::vector<unsigned char> wav_with_list(const std::vector<unsigned char>& list, std::size_t n) {
+  std::vector<unsigned char> fmt, b;
+  put_id(fmt, "fmt ");
+  put_u32(fmt, 16);
+  for (unsigned char v : {1, 0, 1, 0}) fmt.push_back(v);  // PCM, 1 channel
+  put_u32(fmt, 16000);
+  put_u32(fmt, 32000);
+  for (unsigned char v : {2, 0, 16, 0}) fmt.push_back(v);
+  std::vector<unsigned char> data;
+  put_id(data, "data");
+  put_u32(data, static_cast<std::uint32_t>(2 * n));
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto q = static_cast<std::int16_t>(1000 * std::sin(0.1 * static_cast<double>(i)));
+    data.push_back(static_cast<unsigned char>(q & 0xff));
+    data.push_back(static_cast<unsigned char>((q >> 8) & 0xff));
+  }
+  put_id(b, "RIFF");
+  put_u32(b, static_cast<std::uint32_t>(4 + fmt.size() + list.size() + data.size()));
+  put_id(b, "WAVE");
+  b.insert(b.end(), fmt.begin(), fmt.end());
+  b.insert(b.end(), list.begin(), list.end());
+  b.insert(b.end(), data.begin(), data.end());
+  return b;
+}
+std::vector<unsigned char> list_chunk(std::uint32_t declared_sub_size, const std::string& text) {
+  std::vector<unsigned char> l;
+  put_id(l, "LIST");
+  put_u32(l, static_cast<std::uint32_t>(4 + 8 + text.size() + (text.size() & 1)));
+  put_id(l, "INFO");
+  put_id(l, "ISFT");
+  put_u32(l, declared_sub_size);
+  l.insert(l.end(), text.begin(), text.end());
+  if (text.size() & 1) l.push_back(0);
+  return l;
+}
+std::string refusal(const std::vector<unsigned char>& bytes, const std::string& label) {
+  try {
+    (void)load_audio_memory(bytes.data(), bytes.size(), label);
+  } catch (const AudioError& e) {
+    return e.what();
+  }
+  return "";
+}
+}  // namespace
+
+// A file in memory reads exactly as the same file on disk.
+TEST(Audio, MemoryReaderEqualsFileReader) {
+  for (const char* name : {"libri_0870.wav", "synth_tone150.wav"}) {
+    const std::string path = std::string(BEHAVE_TEST_DATA_DIR) + "/" + name;
+    const auto bytes = read_bytes(path);
+    AudioInfo a, b;
+    const auto x = load_audio(path, &a);
+    const auto y = load_audio_memory(bytes.data(), bytes.size(), name, &b);
+    EXPECT_EQ(x, y) << name;
+    EXPECT_EQ(a.sample_rate, b.sample_rate);
+    EXPECT_EQ(a.frames, b.frames);
+    EXPECT_EQ(a.format, b.format);
+  }
+  EXPECT_NE(refusal({}, "empty.wav").find("empty.wav: empty file"), std::string::npos);
+  const std::vector<unsigned char> junk(100, 0x41);
+  EXPECT_NE(refusal(junk, "junk.wav").find("junk.wav: not a readable audio file"), std::string::npos);
+}
+
+// libsndfile (1.2.0-1.2.2, upstream issue #1118) spins forever in sf_open on a LIST subchunk
+// larger than its LIST chunk; the fuzzer found it (tests/fuzz/regressions/audio_file). Such a file
+// is refused before libsndfile sees it, from disk and from memory, naming the byte; a WAV with
+// well-formed INFO metadata still reads.
+TEST(Audio, ListSubchunkLargerThanItsListIsRefusedNotHung) {
+  const auto ok = wav_with_list(list_chunk(6, "behave"), 1600);
+  EXPECT_EQ(refusal(ok, "ok.wav"), "");
+  EXPECT_EQ(load_audio_memory(ok.data(), ok.size(), "ok.wav").size(), 1600u);
+
+  const auto bad = wav_with_list(list_chunk(0xFFFFFFFFu, "behave"), 1600);
+  EXPECT_EQ(refusal(bad, "bad.wav"),
+            "bad.wav: malformed WAV file: byte 48: LIST subchunk of 4294967295 bytes runs past its LIST chunk (6 bytes left)");
+  const std::string dir = ::testing::TempDir();
+  const std::string path = dir + "/bad_list.wav";
+  {
+    std::ofstream out(path, std::ios::binary);
+    out.write(reinterpret_cast<const char*>(bad.data()), static_cast<std::streamsize>(bad.size()));
+  }
+  try {
+    (void)load_audio(path);
+    ADD_FAILURE() << "accepted";
+  } catch (const AudioError& e) {
+    EXPECT_EQ(std::string(e.what()), path + ": malformed WAV file: byte 48: LIST subchunk of 4294967295 bytes runs past its LIST chunk (6 bytes left)");
+  }
+  std::filesystem::remove(path);
+
+  const std::string found = std::string(BEHAVE_SOURCE_DIR) +
+                            "/tests/fuzz/regressions/audio_file/sf_open_hangs_on_list_subchunk_larger_than_list.wav";
+  try {
+    (void)load_audio(found);
+    ADD_FAILURE() << "accepted";
+  } catch (const AudioError& e) {
+    EXPECT_NE(std::string(e.what()).find(": malformed WAV file: byte 36: LIST chunk of"), std::string::npos) << e.what();
+  }
 }

@@ -5,6 +5,7 @@
 // Thread safety: a Resampler belongs to one thread; load_audio() is reentrant.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <memory>
 #include <stdexcept>
@@ -40,6 +41,10 @@ AudioInfo probe_audio(const std::string& path);
 // non-audio file, zero or too many channels, a sample rate outside [8000, 384000] Hz, or a
 // NaN/Inf sample (with its index).
 std::vector<float> load_audio(const std::string& path, AudioInfo* info = nullptr);
+// The same for a file held in memory (libsndfile's virtual I/O; the fuzzer's entry); errors name
+// `label` where load_audio names the path.
+std::vector<float> load_audio_memory(const void* data, std::size_t size, const std::string& label,
+                                     AudioInfo* info = nullptr);
 
 // Streaming band-limited resampler to 16 kHz (libsoxr, very high quality). At 16 kHz input
 // it copies. Output is delay-compensated: offline and streaming give the same samples.
