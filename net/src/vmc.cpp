@@ -170,13 +170,6 @@ const std::vector<VmcAuTarget>& effective_map(const VmcConfig& c) {
   return c.blendshape_set == VmcBlendshapeSet::arkit ? c.au_map : default_vmc_au_map(c.blendshape_set);
 }
 
-bool valid_shape(const std::string& s) {
-  if (s.empty() || s.size() > 63) return false;
-  return std::all_of(s.begin(), s.end(), [](char ch) {
-    return (ch >= 'A' && ch <= 'Z') || (ch >= 'a' && ch <= 'z') || (ch >= '0' && ch <= '9') || ch == '_';
-  });
-}
-
 std::optional<std::size_t> au_index(const std::string& au) {
   if (au.size() != 4 || au.compare(0, 2, "AU") != 0) return std::nullopt;
   return core::output_index(au + "_r");

@@ -111,12 +111,44 @@ Manifest read_manifest(const std::string& dir, std::vector<std::string>* warning
   if (!in) throw BundleError(file + ": missing or unreadable");
   std::ostringstream text;
   text << in.rdbuf();
+  return parse_manifest_text(text.str(), file, warnings);
+}
+
+Manifest parse_manifest_text(const std::string& text, const std::string& file, std::vector<std::string>* warnings) {
   try {
-    return parse_manifest(parse_json(text.str(), file), file, warnings);
+    return parse_manifest(parse_json(text, file), file, warnings);
   } catch (const JsonError& e) {
     const std::string what = e.what();
     throw BundleError(what.rfind(file, 0) == 0 ? what : file + ": " + what);
   }
+}
+
+SelfTest parse_selftest(const std::string& text, const std::string& file, int window_frames) {
+  nlohmann::json st;
+  try {
+    st = parse_json(text, file);
+  } catch (const JsonError& e) {
+    throw BundleError(e.what());
+  }
+  if (!st.is_object() || !st.contains("output") || !st["output"].is_array() || !st.contains("frames") ||
+      !st["frames"].is_number_integer())
+    throw BundleError(file + ": needs \"frames\" and an \"output\" array");
+  const auto& frames = st["frames"];
+  if (frames.is_number_unsigned() ? frames.get<std::uint64_t>() != static_cast<std::uint64_t>(window_frames)
+                                  : frames.get<std::int64_t>() != window_frames)
+    throw BundleError(file + ": frames = " + frames.dump() + " but window_frames = " + std::to_string(window_frames));
+  const auto& expect = st["output"];
+  const std::size_t n = static_cast<std::size_t>(kNumOutputs) * static_cast<std::size_t>(window_frames);
+  if (expect.size() != n)
+    throw BundleError(file + ": output has " + std::to_string(expect.size()) + " values; expected " + std::to_string(n));
+  SelfTest out;
+  out.frames = window_frames;
+  out.output.reserve(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!expect[i].is_number()) throw BundleError(file + ": output[" + std::to_string(i) + "] is not a number");
+    out.output.push_back(expect[i].get<double>());
+  }
+  return out;
 }
 
 namespace {

@@ -171,20 +171,17 @@ std::shared_ptr<nets::Generator> load_generator(const std::string& dir, const Ma
 
   const fs::path st_file = fs::path(dir) / "selftest.json";
   if (fs::exists(st_file)) {
-    nlohmann::json st;
-    try {
-      st = parse_json_file(st_file.string());
-    } catch (const JsonError& e) {
-      throw BundleError(e.what());
+    std::string text;
+    {
+      std::ifstream in(st_file, std::ios::binary);
+      if (!in) throw BundleError(st_file.string() + ": cannot be read");
+      std::ostringstream ss;
+      ss << in.rdbuf();
+      text = ss.str();
     }
-    if (!st.is_object() || !st.contains("output") || !st["output"].is_array() || !st.contains("frames") ||
-        !st["frames"].is_number_integer())
-      throw BundleError(st_file.string() + ": needs \"frames\" and an \"output\" array");
-    const int T = st["frames"].get<int>();
-    if (T != m.window_frames) throw BundleError(st_file.string() + ": frames = " + std::to_string(T) + " but window_frames = " + std::to_string(m.window_frames));
-    const auto& expect = st["output"];
-    if (expect.size() != static_cast<std::size_t>(28 * T))
-      throw BundleError(st_file.string() + ": output has " + std::to_string(expect.size()) + " values; expected " + std::to_string(28 * T));
+    const SelfTest st = parse_selftest(text, st_file.string(), m.window_frames);
+    const int T = st.frames;
+    const auto& expect = st.output;
     const auto xin = selftest_input(T);
     torch::InferenceMode guard;
     const auto x = torch::from_blob(const_cast<float*>(xin.data()), {1, 27, T}).clone();
@@ -193,8 +190,7 @@ std::shared_ptr<nets::Generator> load_generator(const std::string& dir, const Ma
     double worst = 0.0;
     std::size_t worst_i = 0;
     for (std::size_t i = 0; i < expect.size(); ++i) {
-      if (!expect[i].is_number()) throw BundleError(st_file.string() + ": output[" + std::to_string(i) + "] is not a number");
-      const double dlt = std::abs(double(p[i]) - expect[i].get<double>());
+      const double dlt = std::abs(double(p[i]) - expect[i]);
       if (!(dlt <= worst)) { worst = dlt; worst_i = i; }
     }
     if (!(worst <= 1e-4))

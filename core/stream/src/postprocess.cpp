@@ -257,7 +257,7 @@ struct CausalSmoother::ChannelFilter {
   }
 };
 
-CausalSmoother::CausalSmoother(const CausalSmoothing& s, double fps) : cfg_(s), fps_(fps) {
+CausalSmoother::CausalSmoother(const CausalSmoothing& s, double fps) : cfg_(s) {
   filters_.resize(kNumOutputs);
   std::vector<int> own(kNumOutputs, 0);
   for (std::size_t c = 0; c < kNumOutputs; ++c) {

@@ -115,6 +115,10 @@ class LineReader {
     if (!f_) throw CorpusError(label_ + ": cannot be opened: " + std::strerror(errno));
     buf_.resize(std::size_t{1} << 16);
   }
+  // Over text already in memory.
+  struct InMemory {};
+  LineReader(InMemory, std::string_view text, std::string label)
+      : label_(std::move(label)), buf_(text.begin(), text.end()), len_(text.size()), eof_(true) {}
   ~LineReader() {
     if (f_) std::fclose(f_);
   }
@@ -200,9 +204,8 @@ struct CsvData {
   std::int64_t k_last = 0;
 };
 
-CsvData read_openface_csv(const std::string& path, const std::string& label, const CorpusOptions& opt,
+CsvData read_openface_csv(LineReader& in, const std::string& label, const CorpusOptions& opt,
                           std::vector<std::string>& warnings) {
-  LineReader in(path, label);
   std::string line;
   if (!in.next(line)) throw CorpusError(label + ": empty file (expected an OpenFace CSV with a header line)");
 
@@ -595,21 +598,12 @@ AudioFeatures features_for(const std::string& wav_path, const std::string& label
 // ---------------------------------------------------------------------------------------------
 // corpus.json
 
-struct FileMeta {
-  std::string speaker;
-  std::string split;  // "", "train" or "val"
-};
+using FileMeta = CorpusFileMeta;
+using CorpusMeta = CorpusDescription;
 
-struct CorpusMeta {
-  std::string name, description, licence, openface_version;
-  std::map<std::string, FileMeta> files;
-};
-
-CorpusMeta read_corpus_json(const std::string& path) {
-  std::vector<char> bytes;
-  if (!read_whole(path, bytes)) throw CorpusError(path + ": cannot be read");
+CorpusMeta parse_corpus_meta(const std::string& text, const std::string& path) {
   try {
-    const nlohmann::json j = parse_json(std::string(bytes.begin(), bytes.end()), path);
+    const nlohmann::json j = parse_json(text, path);
     ObjectReader root(j, "");
     CorpusMeta m;
     root.read("name", m.name);
@@ -637,6 +631,12 @@ CorpusMeta read_corpus_json(const std::string& path) {
     const std::string what = e.what();
     throw CorpusError(what.rfind(path, 0) == 0 ? what : path + ": " + what);
   }
+}
+
+CorpusMeta read_corpus_json(const std::string& path) {
+  std::vector<char> bytes;
+  if (!read_whole(path, bytes)) throw CorpusError(path + ": cannot be read");
+  return parse_corpus_meta(std::string(bytes.begin(), bytes.end()), path);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -688,7 +688,8 @@ InvalidReason check_row(const CsvRow& r, const CorpusOptions& o, bool& ok) {
 CorpusFile load_file(const std::string& dir, const std::string& name, const std::string& wav_file,
                      const std::string& csv_file, const CorpusOptions& o, CacheState& cache, Corpus& corpus) {
   std::vector<std::string> warnings;
-  const CsvData csv = read_openface_csv((fs::path(dir) / csv_file).string(), csv_file, o, warnings);
+  LineReader csv_in((fs::path(dir) / csv_file).string(), csv_file);
+  const CsvData csv = read_openface_csv(csv_in, csv_file, o, warnings);
   const AudioFeatures af = features_for((fs::path(dir) / wav_file).string(), wav_file, cache, corpus);
 
   CorpusFile f;
@@ -907,11 +908,12 @@ std::string Corpus::summary() const {
   return s.str();
 }
 
-BehaviourTrack read_behaviour_csv(const std::string& path, const CorpusOptions& options) {
-  validate(options);
+namespace {
+
+BehaviourTrack behaviour_track(LineReader& in, const std::string& path, const CorpusOptions& options) {
   BehaviourTrack tr;
   tr.name = fs::path(path).stem().string();
-  const CsvData csv = read_openface_csv(path, path, options, tr.warnings);
+  const CsvData csv = read_openface_csv(in, path, options, tr.warnings);
   const auto n = static_cast<std::size_t>(csv.k_last) + 1;
   tr.csv_s = csv.t_last + 1.0 / kFpsD;
   tr.y.assign(n, {});
@@ -938,6 +940,24 @@ BehaviourTrack read_behaviour_csv(const std::string& path, const CorpusOptions& 
   for (std::size_t k = 0; k < n; ++k)
     if (!has_row[k]) ++tr.invalid[static_cast<std::size_t>(InvalidReason::missing_row)];
   return tr;
+}
+
+}  // namespace
+
+BehaviourTrack read_behaviour_csv(const std::string& path, const CorpusOptions& options) {
+  validate(options);
+  LineReader in(path, path);
+  return behaviour_track(in, path, options);
+}
+
+CorpusDescription parse_corpus_json(const std::string& text, const std::string& label) {
+  return parse_corpus_meta(text, label);
+}
+
+BehaviourTrack parse_behaviour_csv(std::string_view text, const std::string& label, const CorpusOptions& options) {
+  validate(options);
+  LineReader in(LineReader::InMemory{}, text, label);
+  return behaviour_track(in, label, options);
 }
 
 Corpus load_corpus(const std::string& dir, const CorpusOptions& options, const CorpusProgress& progress) {

@@ -71,6 +71,16 @@ struct Manifest {
 // reported in `warnings`.
 Manifest read_manifest(const std::string& dir, std::vector<std::string>* warnings = nullptr);
 void write_manifest(const std::string& dir, const Manifest& m);
+// The same checks on manifest.json's text; errors name `file`.
+Manifest parse_manifest_text(const std::string& text, const std::string& file, std::vector<std::string>* warnings = nullptr);
+
+// selftest.json (model.md §8): the generator's output for the fixed self-test input, 28 × frames
+// values, frames = the manifest's window_frames. Throws BundleError naming `file` and the field.
+struct SelfTest {
+  int frames = 0;
+  std::vector<double> output;  // 28 × frames, channel-major as the generator writes them
+};
+SelfTest parse_selftest(const std::string& text, const std::string& file, int window_frames);
 
 // A manifest for a new model: channel names from features/ and channels.hpp, the running
 // extractor, provenance (date, git revision, LibTorch version filled by the caller).

@@ -109,7 +109,6 @@ class CausalSmoother {
  private:
   struct ChannelFilter;
   CausalSmoothing cfg_;
-  double fps_;
   int delay_ = 0;
   std::vector<ChannelFilter> filters_;                 // one per channel
   std::vector<int> extra_delay_;                       // per channel, frames to align

@@ -12,6 +12,7 @@
 #include <map>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "behave/core/behaviour.hpp"
@@ -134,6 +135,18 @@ using CorpusProgress = std::function<void(int, int, const std::string&)>;
 //   a file that fails any check is recomputed and rewritten, with a warning.
 Corpus load_corpus(const std::string& dir, const CorpusOptions& options, const CorpusProgress& progress = {});
 
+// corpus.json on its own, from its text (load_corpus reads it this way; so does the fuzzer).
+struct CorpusFileMeta {
+  std::string speaker;
+  std::string split;  // "", "train" or "val"
+};
+struct CorpusDescription {
+  std::string name, description, licence, openface_version;
+  std::map<std::string, CorpusFileMeta> files;
+};
+// Throws CorpusError naming `label`, the JSON path and the problem.
+CorpusDescription parse_corpus_json(const std::string& text, const std::string& label);
+
 // One OpenFace CSV on its own (no audio), placed on the 30 fps grid with the same parsing and
 // validity rules as the corpus (model.md §11): `behave evaluate` reads real and generated
 // behaviour with it. Frames 0 … k_last; grid frames without a row are invalid (missing_row).
@@ -149,5 +162,8 @@ struct BehaviourTrack {
 // Throws CorpusError naming the file, line and column of any structural problem (missing
 // columns, off-grid timestamps with the file's own rate, duplicate rows, …).
 BehaviourTrack read_behaviour_csv(const std::string& path, const CorpusOptions& options = {});
+// The same for CSV text in memory; messages and BehaviourTrack::name use `label` as the path.
+BehaviourTrack parse_behaviour_csv(std::string_view text, const std::string& label,
+                                   const CorpusOptions& options = {});
 
 }  // namespace behave::core
