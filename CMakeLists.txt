@@ -15,6 +15,7 @@ option(BEHAVE_BUILD_BENCH "Build the benchmarks" ON)
 set(BEHAVE_FFT "fftw" CACHE STRING "FFT library: fftw (FFTW3, GPL, fastest) or kissfft (BSD)")
 set_property(CACHE BEHAVE_FFT PROPERTY STRINGS fftw kissfft)
 set(BEHAVE_SANITIZE "" CACHE STRING "Sanitizers to build with, e.g. address,undefined")
+option(BEHAVE_FUZZ "Build the libFuzzer targets of tests/fuzz (needs clang; the fuzz preset)" OFF)
 
 include(cmake/BehaveOptions.cmake)
 include(cmake/BehaveDeps.cmake)

@@ -9,6 +9,17 @@ add_library(behave_warnings INTERFACE)
 target_compile_options(behave_warnings INTERFACE -Wall -Wextra -Wshadow -Wpedantic -Wnon-virtual-dtor)
 
 add_library(behave_sanitize INTERFACE)
+if(BEHAVE_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "BEHAVE_FUZZ needs clang (libFuzzer); use the fuzz preset")
+  endif()
+  # Coverage instrumentation for every library the fuzz targets link; the targets add -fsanitize=fuzzer.
+  if(BEHAVE_SANITIZE)
+    set(BEHAVE_SANITIZE "${BEHAVE_SANITIZE},fuzzer-no-link")
+  else()
+    set(BEHAVE_SANITIZE "fuzzer-no-link")
+  endif()
+endif()
 if(BEHAVE_SANITIZE)
   target_compile_options(behave_sanitize INTERFACE -fsanitize=${BEHAVE_SANITIZE} -fno-omit-frame-pointer
                                                    -fno-sanitize-recover=all)

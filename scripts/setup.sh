@@ -22,6 +22,8 @@ PACKAGES=(
   # the microphone tests: a private PulseAudio server with a null sink is the capture device,
   # reached by PortAudio through ALSA's pulse plugin
   pulseaudio pulseaudio-utils libasound2-plugins
+  # the fuzz targets (tests/fuzz, preset fuzz): clang with libFuzzer and its sanitizer runtimes
+  clang-14 libclang-rt-14-dev
 )
 
 missing=()

@@ -3,6 +3,13 @@
 # and again in the ASan/UBSan build (preset asan).
 include(GoogleTest)
 
+# The fuzz preset builds the fuzz targets alone (with libFuzzer); every other build replays their
+# inputs as tests labelled "fuzz".
+add_subdirectory(fuzz)
+if(BEHAVE_FUZZ)
+  return()
+endif()
+
 add_library(behave_test_support STATIC support/wav.cpp support/lld_compare.cpp support/process.cpp support/daemon.cpp
                                        support/synth_corpus.cpp support/pulse.cpp)
 target_include_directories(behave_test_support PUBLIC support)

@@ -36,7 +36,7 @@ std::string reserved_stream_id(std::string_view id);
 
 // "Bearer <token>" (scheme case-insensitive) → token; nullopt otherwise.
 std::optional<std::string_view> bearer_token(std::string_view authorization);
-// Constant-time (in the length of `expected`) comparison.
+// Constant-time (in the length of `expected`) comparison; an empty `expected` matches nothing.
 bool token_equal(std::string_view given, std::string_view expected);
 
 // protocols.md §2.1: http(s)://localhost, 127.0.0.1 or [::1], any port; or an exact (case-
