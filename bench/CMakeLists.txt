@@ -33,3 +33,17 @@ target_link_libraries(pacing PRIVATE behave_ws_client behave::features nlohmann_
 target_include_directories(pacing PRIVATE ${CMAKE_SOURCE_DIR}/tests/net)
 target_compile_definitions(pacing PRIVATE
   BEHAVE_SAMPLE_WAV="${CMAKE_SOURCE_DIR}/models/samples/libri_sense_and_sensibility.wav")
+
+# Soak and churn for a running behaved (issue 14): hours of speech over /v1/ingest by parallel
+# streams with every frame accounted for, then connect/disconnect churn; the daemon's RSS, fds and
+# threads sampled to CSV and SVG (scripts/soak.sh runs it).
+if(TARGET behave_ws_client)
+  add_executable(soak soak.cpp)
+  target_link_libraries(soak PRIVATE behave_ws_client)
+else()
+  add_executable(soak soak.cpp ${CMAKE_SOURCE_DIR}/tests/net/ws_client.cpp)
+endif()
+target_include_directories(soak PRIVATE ${CMAKE_SOURCE_DIR}/tests/net)
+target_link_libraries(soak PRIVATE behave::features nlohmann_json::nlohmann_json Boost::boost Threads::Threads)
+target_compile_definitions(soak PRIVATE
+  BEHAVE_SAMPLE_WAV="${CMAKE_SOURCE_DIR}/models/samples/libri_sense_and_sensibility.wav")
