@@ -5,6 +5,7 @@
 #include <netinet/in.h>
 #include <poll.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/socket.h>
 #include <sys/un.h>
 #include <sys/wait.h>
@@ -47,8 +48,13 @@ Daemon::Daemon(const std::string& config_json, double timeout_s, const std::stri
   std::strncpy(un.sun_path, notify.c_str(), sizeof un.sun_path - 1);
   if (::bind(ns, reinterpret_cast<sockaddr*>(&un), sizeof un) != 0) throw std::runtime_error("notify socket: " + notify);
   const std::string bin = bin_path("behaved");
+  const pid_t parent = ::getpid();
   pid_ = ::fork();
   if (pid_ == 0) {
+    // Dies with the test process, even one that aborts (a sanitizer report, a failed assertion in
+    // a destructor-less exit): no daemon or sound server outlives its test.
+    ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+    if (::getppid() != parent) _exit(127);
     const int log = ::open(log_path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
     ::dup2(log, 2);
     ::dup2(log, 1);

@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -72,8 +73,13 @@ PulseServer::~PulseServer() {
 
 void PulseServer::start() {
   if (pid_ > 0) return;
+  const pid_t parent = ::getpid();
   pid_ = ::fork();
   if (pid_ == 0) {
+    // Dies with the test process, even one that aborts (a sanitizer report, a failed assertion in
+    // a destructor-less exit): no daemon or sound server outlives its test.
+    ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+    if (::getppid() != parent) _exit(127);
     ::setpgid(0, 0);
     const std::string log = dir_ + "/pulse.log";
     FILE* f = std::freopen(log.c_str(), "a", stderr);
@@ -121,8 +127,13 @@ void PulseServer::stop_playing() {
 void PulseServer::feed() {
   reap(player_, SIGTERM);
   if (pid_ <= 0) return;
+  const pid_t parent = ::getpid();
   player_ = ::fork();
   if (player_ == 0) {
+    // Dies with the test process, even one that aborts (a sanitizer report, a failed assertion in
+    // a destructor-less exit): no daemon or sound server outlives its test.
+    ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+    if (::getppid() != parent) _exit(127);
     ::setpgid(0, 0);
     const int null = ::open("/dev/null", O_WRONLY);
     if (null >= 0) ::dup2(null, 2);

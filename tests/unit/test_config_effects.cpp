@@ -657,6 +657,9 @@ std::map<std::string, Entry> build_registry() {
       {3, json::object(),
        [](const DaemonConfig& base, const DaemonConfig& changed) {
          auto started = [](const DaemonConfig& c) {
+           // A thread started and joined first: sanitizer runtimes (TSan) start a helper thread of
+           // their own at a process's first thread creation, which is not the server's.
+           std::thread([] {}).join();
            const std::size_t before = thread_count();
            Server s(c);
            return thread_count() - before;
