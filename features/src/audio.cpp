@@ -269,6 +269,9 @@ std::vector<float> decode_opened(const std::string& path, SndFile& sf, AudioInfo
   out.reserve(static_cast<std::size_t>(double(mono.size()) * kSampleRateHz / info.sample_rate) + 64);
   rs.process(mono.data(), mono.size(), out);
   rs.flush(out);
+  if (out.empty())  // e.g. 1 sample at 44.1 kHz (the fuzzer found it): nothing at 16 kHz
+    throw AudioError(path + ": too short: " + std::to_string(mono.size()) + " sample(s) at " +
+                     std::to_string(info.sample_rate) + " Hz give no sample at 16 kHz");
   return out;
 }
 

@@ -214,3 +214,20 @@ TEST(Audio, ListSubchunkLargerThanItsListIsRefusedNotHung) {
     EXPECT_NE(std::string(e.what()).find(": malformed WAV file: byte 36: LIST chunk of"), std::string::npos) << e.what();
   }
 }
+
+// A file so short that no 16 kHz sample comes out of the resampler (the fuzzer's 2 samples at
+// 65535 Hz) is refused, not returned empty.
+TEST(Audio, TooShortForOne16kHzSampleIsRefused) {
+  const std::string path = ::testing::TempDir() + "/one_sample_48k.wav";
+  behave::test::write_audio(path, {0.1f}, 48000, 1, SF_FORMAT_WAV | SF_FORMAT_PCM_16);
+  try {
+    const auto x = load_audio(path);
+    ADD_FAILURE() << "accepted, " << x.size() << " samples";
+  } catch (const AudioError& e) {
+    EXPECT_EQ(std::string(e.what()), path + ": too short: 1 sample(s) at 48000 Hz give no sample at 16 kHz");
+  }
+  std::filesystem::remove(path);
+  const std::string found = std::string(BEHAVE_SOURCE_DIR) +
+                            "/tests/fuzz/regressions/audio_file/two_samples_at_65535_hz_resample_to_nothing";
+  EXPECT_NE(refusal(read_bytes(found), "x").find("x: too short: 2 sample(s) at 65535 Hz"), std::string::npos);
+}

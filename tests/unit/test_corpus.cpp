@@ -10,6 +10,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <map>
 #include <random>
 #include <set>
@@ -886,3 +887,30 @@ TEST_F(CorpusTest, CacheHitsGiveIdenticalFeaturesAndDamageIsRecomputed) {
 }
 
 }  // namespace
+
+// A finite double beyond float range (the fuzzer's -0.0031e309 in gaze_angle_y) used to pass as
+// valid and become -inf in the float track; it is non_finite, with its column named. The text
+// entry point (parse_behaviour_csv) gives the same track as the file one.
+TEST_F(CorpusTest, AValueBeyondFloatRangeIsNonFiniteAndTextEqualsFile) {
+  auto rows = rows_for(30);
+  rows[5].raw["gaze_angle_y"] = "-0.0031e309";
+  csv("a", rows);
+  const std::string path = dir_ + "/a.csv";
+  const behave::core::BehaviourTrack t = behave::core::read_behaviour_csv(path);
+  ASSERT_EQ(t.valid.size(), 30u);
+  EXPECT_EQ(t.valid[5], 0);
+  EXPECT_EQ(t.invalid[static_cast<int>(InvalidReason::non_finite)], 1);
+  EXPECT_EQ(t.first_non_finite, path + ":7: column gaze_angle_y");
+  for (std::size_t k = 0; k < t.y.size(); ++k)
+    for (const float v : t.y[k]) EXPECT_TRUE(std::isfinite(v)) << k;
+
+  std::ifstream in(path, std::ios::binary);
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const behave::core::BehaviourTrack m = behave::core::parse_behaviour_csv(text, path);
+  EXPECT_EQ(m.name, t.name);
+  EXPECT_EQ(m.y, t.y);
+  EXPECT_EQ(m.valid, t.valid);
+  EXPECT_EQ(m.invalid, t.invalid);
+  EXPECT_EQ(m.first_non_finite, t.first_non_finite);
+  EXPECT_EQ(m.csv_s, t.csv_s);
+}

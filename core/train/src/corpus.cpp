@@ -665,13 +665,17 @@ void validate(const CorpusOptions& o) {
 // ---------------------------------------------------------------------------------------------
 // One file
 
+// Finite, and still finite as the float the tracks store (1e300 is a finite double but an
+// infinite float; the fuzzer found such a gaze angle passing as valid).
+bool finite_as_float(double v) { return std::isfinite(v) && std::abs(v) <= std::numeric_limits<float>::max(); }
+
 InvalidReason check_row(const CsvRow& r, const CorpusOptions& o, bool& ok) {
   ok = false;
   if (r.success == 0.0) return InvalidReason::no_success;
   if (r.confidence < o.min_confidence) return InvalidReason::low_confidence;
   if (!std::isfinite(r.success) || !std::isfinite(r.confidence)) return InvalidReason::non_finite;
   for (const double v : r.y)
-    if (!std::isfinite(v)) return InvalidReason::non_finite;
+    if (!finite_as_float(v)) return InvalidReason::non_finite;
   for (std::size_t c = kNumGaze + kNumHead; c < kNumOutputs; ++c)
     if (r.y[c] < 0.0 || r.y[c] > 5.0) return InvalidReason::au_range;
   for (std::size_t c = kNumGaze; c < kNumGaze + kNumHead; ++c)
@@ -929,7 +933,7 @@ BehaviourTrack behaviour_track(LineReader& in, const std::string& path, const Co
       if (why == InvalidReason::non_finite && tr.first_non_finite.empty()) {
         std::string col = !std::isfinite(r.success) ? "success" : !std::isfinite(r.confidence) ? "confidence" : "";
         for (std::size_t c = 0; c < kNumOutputs && col.empty(); ++c)
-          if (!std::isfinite(r.y[c])) col = std::string(output_channels()[c].name);
+          if (!finite_as_float(r.y[c])) col = std::string(output_channels()[c].name);
         tr.first_non_finite = path + ":" + std::to_string(r.line) + ": column " + col;
       }
       continue;

@@ -38,8 +38,8 @@ AudioInfo probe_audio(const std::string& path);
 
 // Reads the whole file as 16 kHz mono float (16-bit PCM q becomes q/32767, as openSMILE
 // scales it; features.md §2). Throws AudioError for a missing, unreadable, empty, truncated or
-// non-audio file, zero or too many channels, a sample rate outside [8000, 384000] Hz, or a
-// NaN/Inf sample (with its index).
+// non-audio file, zero or too many channels, a sample rate outside [8000, 384000] Hz, a
+// NaN/Inf sample (with its index), or audio too short to give one sample at 16 kHz.
 std::vector<float> load_audio(const std::string& path, AudioInfo* info = nullptr);
 // The same for a file held in memory (libsndfile's virtual I/O; the fuzzer's entry); errors name
 // `label` where load_audio names the path.

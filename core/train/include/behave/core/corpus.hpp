@@ -46,7 +46,7 @@ enum class InvalidReason : int {
   missing_row = 0,     // grid frame without an OpenFace row
   no_success,          // success = 0
   low_confidence,      // confidence < min_confidence
-  non_finite,          // NaN or Inf in a used column
+  non_finite,          // NaN or Inf in a used column, or a value beyond float range (|v| > 3.4e38)
   au_range,            // an AU outside [0, 5]
   pose_range,          // |pose| > π
   gaze_norm,           // a gaze vector's norm outside [0.9, 1.1]
@@ -156,7 +156,7 @@ struct BehaviourTrack {
   std::vector<std::array<float, kNumOutputs>> y;   // raw values, 0 where invalid
   std::vector<std::uint8_t> valid;
   std::array<std::int64_t, static_cast<int>(InvalidReason::count)> invalid{};
-  std::string first_non_finite;  // "path:line: column C" of the first NaN/Inf cell, else empty
+  std::string first_non_finite;  // "path:line: column C" of the first non_finite cell, else empty
   std::vector<std::string> warnings;
 };
 // Throws CorpusError naming the file, line and column of any structural problem (missing
