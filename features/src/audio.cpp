@@ -250,6 +250,12 @@ std::vector<float> decode_opened(const std::string& path, SndFile& sf, AudioInfo
         if (!std::isfinite(v))
           throw AudioError(path + ": sample " + std::to_string(pos + i) + " (channel " + std::to_string(c) +
                            ") is " + (std::isnan(v) ? "NaN" : "infinite"));
+        // Float audio is −1…1 by convention; a little above (hot masters) is taken as it is, but
+        // values far beyond are not audio (and overflowed the resampler to ±Inf: the fuzzer).
+        if (std::abs(v) > kMaxFloatSample)
+          throw AudioError(path + ": sample " + std::to_string(pos + i) + " (channel " + std::to_string(c) +
+                           ") is " + std::to_string(v) + "; float audio must be within ±" +
+                           std::to_string(static_cast<int>(kMaxFloatSample)) + " (24 dB above full scale)");
         sum += v;
       }
       mono.push_back(static_cast<float>(sum / ch));

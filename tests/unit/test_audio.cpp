@@ -231,3 +231,28 @@ TEST(Audio, TooShortForOne16kHzSampleIsRefused) {
                             "/tests/fuzz/regressions/audio_file/two_samples_at_65535_hz_resample_to_nothing";
   EXPECT_NE(refusal(read_bytes(found), "x").find("x: too short: 2 sample(s) at 65535 Hz"), std::string::npos);
 }
+
+// Float audio a little above full scale is taken as it is; far beyond (the fuzzer's 3.4e38,
+// which the resampler turned into ±Inf) is refused with the sample's index and value.
+TEST(Audio, FloatSamplesFarBeyondFullScaleAreRefused) {
+  const std::string hot = ::testing::TempDir() + "/hot_float.wav";
+  behave::test::write_audio(hot, {0.5f, 1.5f, -2.0f, 0.0f}, 16000, 1, SF_FORMAT_WAV | SF_FORMAT_FLOAT);
+  const auto x = load_audio(hot);
+  ASSERT_EQ(x.size(), 4u);
+  EXPECT_FLOAT_EQ(x[1], 1.5f);
+  EXPECT_FLOAT_EQ(x[2], -2.0f);
+  const std::string bad = ::testing::TempDir() + "/absurd_float.wav";
+  behave::test::write_audio(bad, {0.5f, 0.25f, 100.0f, 0.0f}, 22050, 1, SF_FORMAT_WAV | SF_FORMAT_FLOAT);
+  try {
+    (void)load_audio(bad);
+    ADD_FAILURE() << "accepted";
+  } catch (const AudioError& e) {
+    EXPECT_EQ(std::string(e.what()),
+              bad + ": sample 2 (channel 0) is 100.000000; float audio must be within ±16 (24 dB above full scale)");
+  }
+  std::filesystem::remove(hot);
+  std::filesystem::remove(bad);
+  const std::string found = std::string(BEHAVE_SOURCE_DIR) +
+                            "/tests/fuzz/regressions/audio_file/float_sample_3.4e38_resampled_to_infinity.wav";
+  EXPECT_NE(refusal(read_bytes(found), "x").find("float audio must be within ±16"), std::string::npos);
+}

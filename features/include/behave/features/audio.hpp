@@ -23,6 +23,8 @@ class AudioError : public std::runtime_error {
 inline constexpr int kMinInputRateHz = 8000;
 inline constexpr int kMaxInputRateHz = 384000;
 inline constexpr int kMaxChannels = 64;
+// Float samples beyond ±16 (24 dB above full scale) are refused: not audio.
+inline constexpr float kMaxFloatSample = 16.0f;
 
 struct AudioInfo {
   std::string path;
@@ -39,7 +41,8 @@ AudioInfo probe_audio(const std::string& path);
 // Reads the whole file as 16 kHz mono float (16-bit PCM q becomes q/32767, as openSMILE
 // scales it; features.md §2). Throws AudioError for a missing, unreadable, empty, truncated or
 // non-audio file, zero or too many channels, a sample rate outside [8000, 384000] Hz, a
-// NaN/Inf sample (with its index), or audio too short to give one sample at 16 kHz.
+// NaN/Inf sample or a float sample beyond ±kMaxFloatSample (with its index), or audio too short
+// to give one sample at 16 kHz.
 std::vector<float> load_audio(const std::string& path, AudioInfo* info = nullptr);
 // The same for a file held in memory (libsndfile's virtual I/O; the fuzzer's entry); errors name
 // `label` where load_audio names the path.
