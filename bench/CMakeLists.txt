@@ -13,37 +13,32 @@ target_link_libraries(bench_generate PRIVATE behave::infer_torch benchmark::benc
 target_compile_definitions(bench_generate PRIVATE
   BEHAVE_SAMPLE_WAV="${CMAKE_SOURCE_DIR}/models/samples/libri_sense_and_sensibility.wav")
 
+# A driver of a running behaved: links the tests' WebSocket client (compiled once when the tests
+# are built, else compiled in) and knows the sample speech.
+function(behave_daemon_driver name)
+  if(TARGET behave_ws_client)
+    add_executable(${name} ${ARGN})
+    target_link_libraries(${name} PRIVATE behave_ws_client)
+  else()
+    add_executable(${name} ${ARGN} ${CMAKE_SOURCE_DIR}/tests/net/ws_client.cpp)
+  endif()
+  target_include_directories(${name} PRIVATE ${CMAKE_SOURCE_DIR}/tests/net)
+  target_link_libraries(${name} PRIVATE behave::features nlohmann_json::nlohmann_json Boost::boost Threads::Threads)
+  target_compile_definitions(${name} PRIVATE
+    BEHAVE_SAMPLE_WAV="${CMAKE_SOURCE_DIR}/models/samples/libri_sense_and_sensibility.wav")
+endfunction()
+
 # Load driver for a running behaved: N paced UDP ingest streams with a WebSocket subscriber
 # each; latency, completeness, drops and RSS (scripts/bench_daemon.sh runs it).
-if(TARGET behave_ws_client)  # the tests' client library, compiled once
-  add_executable(load_streams load_streams.cpp)
-  target_link_libraries(load_streams PRIVATE behave_ws_client)
-else()
-  add_executable(load_streams load_streams.cpp ${CMAKE_SOURCE_DIR}/tests/net/ws_client.cpp)
-endif()
-target_include_directories(load_streams PRIVATE ${CMAKE_SOURCE_DIR}/tests/net)
-target_link_libraries(load_streams PRIVATE behave::net behave::features nlohmann_json::nlohmann_json Boost::boost Threads::Threads)
-target_compile_definitions(load_streams PRIVATE
-  BEHAVE_SAMPLE_WAV="${CMAKE_SOURCE_DIR}/models/samples/libri_sense_and_sensibility.wav")
+behave_daemon_driver(load_streams load_streams.cpp)
+target_link_libraries(load_streams PRIVATE behave::net)
 
 # Frame pacing at a WebSocket subscriber, a Greta ZeroMQ subscriber and a VMC receiver of a
 # running behaved (scripts/bench_pacing.sh runs it).
-add_executable(pacing pacing.cpp)
-target_link_libraries(pacing PRIVATE behave_ws_client behave::features nlohmann_json::nlohmann_json PkgConfig::ZMQ Threads::Threads)
-target_include_directories(pacing PRIVATE ${CMAKE_SOURCE_DIR}/tests/net)
-target_compile_definitions(pacing PRIVATE
-  BEHAVE_SAMPLE_WAV="${CMAKE_SOURCE_DIR}/models/samples/libri_sense_and_sensibility.wav")
+behave_daemon_driver(pacing pacing.cpp)
+target_link_libraries(pacing PRIVATE PkgConfig::ZMQ)
 
 # Soak and churn for a running behaved (issue 14): hours of speech over /v1/ingest by parallel
 # streams with every frame accounted for, then connect/disconnect churn; the daemon's RSS, fds and
 # threads sampled to CSV and SVG (scripts/soak.sh runs it).
-if(TARGET behave_ws_client)
-  add_executable(soak soak.cpp)
-  target_link_libraries(soak PRIVATE behave_ws_client)
-else()
-  add_executable(soak soak.cpp ${CMAKE_SOURCE_DIR}/tests/net/ws_client.cpp)
-endif()
-target_include_directories(soak PRIVATE ${CMAKE_SOURCE_DIR}/tests/net)
-target_link_libraries(soak PRIVATE behave::features nlohmann_json::nlohmann_json Boost::boost Threads::Threads)
-target_compile_definitions(soak PRIVATE
-  BEHAVE_SAMPLE_WAV="${CMAKE_SOURCE_DIR}/models/samples/libri_sense_and_sensibility.wav")
+behave_daemon_driver(soak soak.cpp)
