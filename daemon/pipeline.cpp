@@ -6,6 +6,10 @@
 #include <map>
 #include <optional>
 
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
+
 #include <spdlog/spdlog.h>
 
 #include "behave/core/formats.hpp"
@@ -264,7 +268,7 @@ void Pipeline::worker_loop() {
       if (sp->held) continue;  // waits for its previous epoch's end
       bool expected = false;
       if (!sp->busy.compare_exchange_strong(expected, true)) continue;  // another worker has it
-      if (sp->input_finished && sp->chain->done()) {  // computed: it only waits for its release time
+      if (sp->input_finished && !sp->chain) {  // computed: it only waits for its release time
         sp->busy = false;
         continue;
       }
@@ -297,7 +301,24 @@ void Pipeline::worker_loop() {
       collect(*s);
       s->busy = false;
     }
+    maybe_trim_heap();
   }
+}
+
+void Pipeline::maybe_trim_heap() {
+#if defined(__GLIBC__)
+  if (opt_.trim_interval_s <= 0 || ended_since_trim_.load() == 0) return;
+  std::unique_lock<std::mutex> t(trim_mu_, std::try_to_lock);
+  if (!t.owns_lock()) return;  // another worker trims
+  const auto now = Clock::now();
+  if (active_streams() > 0 && now - last_trim_ < Seconds(opt_.trim_interval_s)) return;
+  ended_since_trim_ = 0;
+  last_trim_ = now;
+  malloc_trim(0);
+  const double dt = Seconds(Clock::now() - now).count();
+  metrics_.add("behave_heap_trims_total", "", 1, "Free heap pages returned to the system after streams ended");
+  metrics_.add("behave_heap_trim_seconds_total", "", dt, "Time spent returning free heap pages");
+#endif
 }
 
 void Pipeline::process(Stream& s, std::vector<std::pair<Stream*, std::uint64_t>>& windows, std::vector<float>& xbatch) {
@@ -372,6 +393,10 @@ void Pipeline::collect(Stream& s) {
       metrics_.add("behave_frames_dropped_total", "output=\"release\"", 1, "Frames dropped");
     }
     if (all) s.computed_all = true;
+  }
+  if (all) {  // its chain (resampler, features, windows, smoother) is no longer needed
+    s.chain.reset();
+    s.fresh = {};
   }
   {
     std::lock_guard<std::mutex> l(mu_);
@@ -448,6 +473,7 @@ void Pipeline::emit_end(Stream& s) {
   spdlog::info("stream {} epoch {} ended ({}): {} frames, {:.2f} s, {} late, {} dropped", s.info.id, s.info.epoch, e.reason,
                e.frames, e.duration_s, late, dropped);
   s.ended = true;
+  ++ended_since_trim_;
   StreamPtr next;  // the epoch that waited for this one
   {
     std::lock_guard<std::mutex> l(mu_);

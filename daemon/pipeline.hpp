@@ -74,6 +74,10 @@ struct PipelineOptions {
   // Computed frames a stream may hold for their release time (audio ingested faster than real
   // time runs ahead of the clock); beyond it the oldest are dropped and counted. 60 s.
   std::size_t max_waiting_frames = 60 * core::kFps;
+  // After streams end, free heap pages go back to the system (glibc malloc_trim) at most this
+  // often while other streams run, and at once when the last one has ended; 0 = never. Without it
+  // the heap keeps its high-water mark, fragmented (docs/reliability.md, soak).
+  double trim_interval_s = 10;
   std::string daemon = "behaved/0.1.0";
 };
 
@@ -126,6 +130,7 @@ class Pipeline {
   void process(Stream& s, std::vector<std::pair<Stream*, std::uint64_t>>& windows, std::vector<float>& xbatch);
   void collect(Stream& s);
   void emit_end(Stream& s);
+  void maybe_trim_heap();  // a worker, after its round
   std::uint64_t next_epoch(const std::string& id);  // under mu_
 
   const core::BehaviourSource& source_;
@@ -148,6 +153,9 @@ class Pipeline {
   std::atomic<bool> running_{false};
   std::uint64_t work_seq_ = 0;     // bumped on every push/close (under mu_)
   std::uint64_t release_seq_ = 0;  // bumped when frames are queued for release (under mu_)
+  std::atomic<std::uint64_t> ended_since_trim_{0};
+  std::mutex trim_mu_;  // one trim at a time; last_trim_
+  Clock::time_point last_trim_{};
 };
 
 }  // namespace behave::daemon
