@@ -43,6 +43,7 @@
 #include "outputs.hpp"
 #include "pipeline.hpp"
 #include "sources.hpp"
+#include "stderr_capture.hpp"
 
 namespace fs = std::filesystem;
 using namespace behave;
@@ -62,10 +63,11 @@ spdlog::level::level_enum level_of(config::LogLevel l) {
   return spdlog::level::info;
 }
 
-void setup_logging(const config::LogConfig& c) {
+// `console`: where standard error went before the libraries' lines were captured (stderr_capture.hpp).
+void setup_logging(const config::LogConfig& c, FILE* console) {
   std::shared_ptr<spdlog::logger> log;
   if (c.target == config::LogTarget::journal) log = std::make_shared<spdlog::logger>("behaved", std::make_shared<spdlog::sinks::systemd_sink_mt>());
-  else log = std::make_shared<spdlog::logger>("behaved", std::make_shared<spdlog::sinks::stderr_sink_mt>());
+  else log = std::make_shared<spdlog::logger>("behaved", std::make_shared<spdlog::sinks::stdout_sink_base<spdlog::details::console_mutex>>(console));
   log->set_level(level_of(c.level));
   log->flush_on(spdlog::level::info);
   spdlog::set_default_logger(log);
@@ -174,7 +176,14 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "behaved: %s\n", e.what());
     return daemon::kExitConfig;
   }
-  setup_logging(cfg.log);
+  // From here the libraries' own lines on standard error (ALSA, PortAudio, libmpg123) go through the
+  // log, rate-limited; the log and the daemon's own console lines go to the original stderr.
+  std::string capture_error;
+  auto capture = daemon::StderrCapture::open({}, capture_error);
+  FILE* console = capture ? capture->original() : stderr;
+  setup_logging(cfg.log, console);
+  if (capture) capture->forward(spdlog::default_logger());
+  else spdlog::warn("{}; the libraries' lines go to stderr as they are", capture_error);
   install_signal_handlers();
   const auto started = Clock::now();
 
@@ -292,7 +301,7 @@ int main(int argc, char** argv) {
   if (mic) outputs.set_source_problem([m = mic.get()] { return m->problem(); });
   sd_notify(0, "READY=1");
   spdlog::info("ready ({:.2f} s after start)", std::chrono::duration<double>(Clock::now() - started).count());
-  std::fprintf(stderr, "behaved: watch the frames at http://%s:%u/ or ws://%s:%u/v1/frames\n", cfg.http.bind.c_str(),
+  std::fprintf(console, "behaved: watch the frames at http://%s:%u/ or ws://%s:%u/v1/frames\n", cfg.http.bind.c_str(),
                server->port(), cfg.http.bind.c_str(), server->port());
 
   // Main loop: signals, the watchdog, the end of an unlooped file.
@@ -345,6 +354,7 @@ int main(int argc, char** argv) {
   if (mic && mic->abandoned()) {
     // Its thread is still inside the audio library (a hung sound server): the library's exit
     // handlers would wait for it. Everything of ours is done and flushed.
+    capture.reset();
     spdlog::shutdown();
     std::fflush(nullptr);
     std::_Exit(0);

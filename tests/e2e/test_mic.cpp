@@ -11,6 +11,7 @@
 
 #include <chrono>
 #include <functional>
+#include <sstream>
 #include <thread>
 
 #include <nlohmann/json.hpp>
@@ -166,17 +167,27 @@ TEST(MicFaults, DeviceLossIsLoggedReportedAndRecovered) {
   EXPECT_NE(h.value("reason", "").find("microphone lost"), std::string::npos) << h.dump();
   std::this_thread::sleep_for(std::chrono::seconds(2));  // a longer outage: several failed attempts
   EXPECT_EQ(health(port).value("status", ""), "degraded");
+  {  // The libraries' own complaints about the failed attempts (ALSA's pulse plugin, PortAudio)
+     // came through the log, as warnings, not around it.
+    const std::string log = d.log();
+    EXPECT_NE(log.find("[warning] stderr: ALSA lib pulse.c"), std::string::npos) << log;
+    std::istringstream lines(log);
+    for (std::string l; std::getline(lines, l);)
+      EXPECT_TRUE(l.empty() || l.rfind("[", 0) == 0 || l.rfind("behaved: ", 0) == 0) << "a line around the log: " << l;
+  }
 
-  pulse.start();  // the device is back (and plays again)
+  pulse.start();  // the server is back (and plays again)
+  // The device is back when a capture gets audio from it (the fresh server's own warm-up: no
+  // client gets any before, see PulseServer::wait_for_audio); behave has 2 s from there.
+  const double warmup = pulse.wait_for_audio(5);
+  ASSERT_GE(warmup, 0) << pulse.log();
   const auto t_back = Clock::now();
   const auto again = read_until(sub, 5, [](const json& m) { return m["type"] == "frame"; });
   const double frames_again = since(t_back);
   ASSERT_FALSE(again.empty()) << d.log();
   EXPECT_EQ(again.back()["type"], "frame") << d.log();
-  // The device's start-up (1.0-1.9 s through PulseAudio here, even at a fresh start: see the
-  // printout) + behave's back-off (at most 0.5 s) + D: the 2 s goal is not reachable on
-  // this device, so the bound is 3 s.
-  EXPECT_LT(frames_again, 3.0) << "frames came back " << frames_again << " s after the device (start-up "
+  // behave's back-off (at most 0.5 s), the device's opening and first period, D.
+  EXPECT_LT(frames_again, 2.0) << "frames came back " << frames_again << " s after the device (start-up "
                                << startup << " s)";
   bool hello2 = false;
   for (const auto& m : again) hello2 = hello2 || (m["type"] == "hello" && m["stream"]["epoch"] == 2);
@@ -184,9 +195,10 @@ TEST(MicFaults, DeviceLossIsLoggedReportedAndRecovered) {
   EXPECT_GE(time_until([&] { return health(port).value("status", "") == "ok"; }, 2), 0);
   const double t = stop_time(d, &sub);
   EXPECT_LT(t, 1.0);
-  std::printf("device loss: logged after %.3f s; degraded after %.3f s; frames %.3f s after the return (the device's "
-              "start-up: %.3f s); SIGTERM %.3f s (%.1f s after the kill)\n",
-              logged, degraded, frames_again, startup, t, since(t_kill));
+  std::printf("device loss: logged after %.3f s; degraded after %.3f s; frames %.3f s after the device gave audio again "
+              "(%.3f s after the server was up again; the device's start-up at the beginning: %.3f s); SIGTERM %.3f s (%.1f s "
+              "after the kill)\n",
+              logged, degraded, frames_again, frames_again + warmup, startup, t, since(t_kill));
 }
 
 // A capture that stops without an error (the server frozen with SIGSTOP, as a hung sound server):
@@ -221,7 +233,7 @@ TEST(MicFaults, AStalledCaptureIsDetectedAndRecovered) {
   const double frames_again = since(t_back);
   ASSERT_FALSE(again.empty()) << d.log();
   EXPECT_EQ(again.back()["type"], "frame") << d.log();
-  EXPECT_LT(frames_again, 3.0) << "start-up " << startup << " s";  // as for a loss (above)
+  EXPECT_LT(frames_again, 2.0) << "start-up " << startup << " s";  // as for a loss (above)
   EXPECT_GE(time_until([&] { return health(port).value("status", "") == "ok"; }, 2), 0);
   // SIGTERM while stalled again.
   pulse.freeze(true);

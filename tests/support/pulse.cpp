@@ -1,6 +1,7 @@
 #include "pulse.hpp"
 
 #include <fcntl.h>
+#include <poll.h>
 #include <signal.h>
 #include <sys/prctl.h>
 #include <sys/wait.h>
@@ -137,10 +138,13 @@ void PulseServer::feed() {
     ::setpgid(0, 0);
     const int null = ::open("/dev/null", O_WRONLY);
     if (null >= 0) ::dup2(null, 2);
-    // Looped (pacat plays a file once); zeros at the sink's pace when there is no file.
+    // Looped (pacat plays a file once); zeros at the sink's pace when there is no file. With 20 ms
+    // of latency, as a sound card's periods: with pacat's default (2 s) the null sink renders in
+    // 2 s blocks, and a capture that opens waits up to a block (measured: 0.85-1.9 s) for audio.
     const std::string cmd =
-        wav_.empty() ? "exec pacat --playback -d virtmic --raw --format=s16le --rate=16000 --channels=1 /dev/zero"
-                     : "while :; do pacat --playback -d virtmic --file-format=wav '" + wav_ + "' || exit 1; done";
+        wav_.empty()
+            ? "exec pacat --playback --latency-msec=20 -d virtmic --raw --format=s16le --rate=16000 --channels=1 /dev/zero"
+            : "while :; do pacat --playback --latency-msec=20 -d virtmic --file-format=wav '" + wav_ + "' || exit 1; done";
     ::execl("/bin/sh", "sh", "-c", cmd.c_str(), static_cast<char*>(nullptr));
     _exit(127);
   }
@@ -148,6 +152,40 @@ void PulseServer::feed() {
 
 void PulseServer::freeze(bool on) {
   if (pid_ > 0) ::kill(pid_, on ? SIGSTOP : SIGCONT);
+}
+
+double PulseServer::wait_for_audio(double timeout_s) const {
+  const auto t0 = std::chrono::steady_clock::now();
+  int fds[2];
+  if (::pipe2(fds, O_CLOEXEC) != 0) return -1;
+  const pid_t parent = ::getpid();
+  pid_t pid = ::fork();
+  if (pid == 0) {
+    ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+    if (::getppid() != parent) _exit(127);
+    ::setpgid(0, 0);
+    ::dup2(fds[1], 1);
+    const int null = ::open("/dev/null", O_WRONLY);
+    if (null >= 0) ::dup2(null, 2);
+    ::execlp("parec", "parec", "-d", "virtmic.monitor", "--raw", "--format=s16le", "--rate=16000", "--channels=1",
+             static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  ::close(fds[1]);
+  double got = -1;
+  for (;;) {
+    const double left = timeout_s - std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (pid < 0 || left <= 0) break;
+    pollfd p{fds[0], POLLIN, 0};
+    if (::poll(&p, 1, static_cast<int>(left * 1000) + 1) <= 0) break;
+    char b[64];
+    if (::read(fds[0], b, sizeof b) <= 0) break;  // parec failed: no audio
+    got = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    break;
+  }
+  ::close(fds[0]);
+  reap(pid, SIGKILL);
+  return got;
 }
 
 std::string PulseServer::pactl(const std::string& args) const {

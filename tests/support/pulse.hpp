@@ -33,6 +33,11 @@ class PulseServer {
   void stop_playing();
   // SIGSTOP / SIGCONT to the server: the capture stops without an error (a stall), then resumes.
   void freeze(bool on);
+  // Seconds until a capture of the sink's monitor (parec) gets its first audio, or -1 after
+  // timeout_s. A freshly started server's null sink delivers nothing to any client for its first
+  // block, about 1.5 s (measured with parec and with PortAudio alike): the device is back, as a
+  // capture device, when this returns.
+  double wait_for_audio(double timeout_s) const;
   std::string log() const;
   const std::string& dir() const { return dir_; }
 
