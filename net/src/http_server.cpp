@@ -133,7 +133,7 @@ void HttpServer::Impl::stop() {
   ioc->stop();
   for (auto& t : threads) t.join();
   threads.clear();
-  ctx.log->info("stopped{}", left > 0 ? " (" + std::to_string(left) + " WebSocket clients cut)" : std::string());
+  ctx.log->info("HTTP server stopped{}", left > 0 ? " (" + std::to_string(left) + " WebSocket clients cut)" : std::string());
 }
 
 // ---------------------------------------------------------------- HttpServer
