@@ -42,3 +42,13 @@ target_link_libraries(pacing PRIVATE PkgConfig::ZMQ)
 # streams with every frame accounted for, then connect/disconnect churn; the daemon's RSS, fds and
 # threads sampled to CSV and SVG (scripts/soak.sh runs it).
 behave_daemon_driver(soak soak.cpp)
+
+# The soak's smoke in the test suite (about 1.5 minutes: 2 h of audio at 16 streams, 10,000
+# cycles; the whole campaign is scripts/soak.sh). Not under sanitizers: their shadow memory and
+# quarantine make RSS meaningless and the run many times longer.
+if(BEHAVE_BUILD_TESTS AND NOT BEHAVE_SANITIZE)
+  add_test(NAME soak_smoke
+           COMMAND env BUILD_DIR=${CMAKE_BINARY_DIR} NO_BUILD=1 OUT_DIR=${CMAKE_BINARY_DIR}/soak-smoke
+                   bash ${CMAKE_SOURCE_DIR}/scripts/soak.sh --smoke)
+  set_tests_properties(soak_smoke PROPERTIES LABELS "e2e" TIMEOUT 600 RUN_SERIAL TRUE)
+endif()

@@ -36,14 +36,18 @@ daemon's release path; behaved exits 0 on SIGTERM. Exit status 2: bad arguments.
 
   --smoke      a ~1.5 minute run: 2 h at 16 streams (utterances of 3 s), 10000 cycles, a
                sample every 1 s, a 50 % warm-up (the daemon's RSS climbs for the first ~10-15 s
-               of load, a large part of so short a phase); AUDIO_HOURS CYCLES STREAMS given as
-               well override the sizes
+               of load, a large part of so short a phase); RSS growth is reported but only a
+               tenfold growth fails (RSS_GROWTH_PCT 1000): the heap is trimmed every 10 s as
+               streams end, a sawtooth of up to +-30 % over a 30 s phase, so the 5 % goal is
+               judged by the full run; AUDIO_HOURS CYCLES STREAMS given as well override the
+               sizes
   -h, --help   this text
 
 Environment (defaults in brackets): SAMPLE_S [10; smoke 1], UTTERANCE_S [30; smoke 3; above 60
 the daemon's 60 s release buffer overflows by design when the ingest runs ahead of real time],
 UTTERANCES_PER_CONN [6], CHURN_THREADS [4], MAX_CHURN_FAILURES [0], WARMUP_PCT [10; smoke 50],
-RSS_GROWTH_PCT [5], OUT_DIR [build/soak], MODEL [models/default].
+RSS_GROWTH_PCT [5; smoke 1000], BUILD_DIR [build; the tree whose bin/behaved and bin/soak run, built first
+unless NO_BUILD=1], OUT_DIR [BUILD_DIR/soak], MODEL [models/default].
 EOF
 }
 
@@ -62,9 +66,9 @@ for a in "$@"; do
 done
 [ ${#POS[@]} -le 3 ] || die "too many arguments (expected at most AUDIO_HOURS CYCLES STREAMS)"
 if [ $SMOKE = 1 ]; then
-  D_HOURS=2; D_CYCLES=10000; D_STREAMS=16; D_SAMPLE=1; D_UTT=3; D_WARM=50
+  D_HOURS=2; D_CYCLES=10000; D_STREAMS=16; D_SAMPLE=1; D_UTT=3; D_WARM=50; D_RSS=1000
 else
-  D_HOURS=24; D_CYCLES=100000; D_STREAMS=64; D_SAMPLE=10; D_UTT=30; D_WARM=10
+  D_HOURS=24; D_CYCLES=100000; D_STREAMS=64; D_SAMPLE=10; D_UTT=30; D_WARM=10; D_RSS=5
 fi
 AUDIO_HOURS=${POS[0]:-$D_HOURS}
 CYCLES=${POS[1]:-$D_CYCLES}
@@ -75,8 +79,9 @@ UTTERANCES_PER_CONN=${UTTERANCES_PER_CONN:-6}
 CHURN_THREADS=${CHURN_THREADS:-4}
 MAX_CHURN_FAILURES=${MAX_CHURN_FAILURES:-0}
 WARMUP_PCT=${WARMUP_PCT:-$D_WARM}
-RSS_GROWTH_PCT=${RSS_GROWTH_PCT:-5}
-OUT_DIR=${OUT_DIR:-build/soak}
+RSS_GROWTH_PCT=${RSS_GROWTH_PCT:-$D_RSS}
+BUILD_DIR=${BUILD_DIR:-build}
+OUT_DIR=${OUT_DIR:-$BUILD_DIR/soak}
 MODEL=${MODEL:-models/default}
 
 is_num() { [[ "$1" =~ ^([0-9]+([.][0-9]*)?|[.][0-9]+)$ ]]; }
@@ -95,7 +100,8 @@ is_num "$RSS_GROWTH_PCT" || die "RSS_GROWTH_PCT must be a percentage, got '$RSS_
 [ -d "$MODEL" ] || die "MODEL: no directory '$MODEL'"
 # (the driver checks the ranges again, with its own messages)
 
-cmake --build build --target behaved soak --parallel 2 >/dev/null
+[ "${NO_BUILD:-0}" = 1 ] || cmake --build "$BUILD_DIR" --target behaved soak --parallel 2 >/dev/null
+for b in behaved soak; do [ -x "$BUILD_DIR/bin/$b" ] || die "no $BUILD_DIR/bin/$b (build it, or set BUILD_DIR)"; done
 
 # A free port: nothing accepts a connection on it (and, if ss is there, nothing listens on it).
 port_free() {
@@ -125,10 +131,10 @@ cat > "$CFG" <<JSON
  "ws": {"max_ingest": $MAX_INGEST, "max_clients": $MAX_CLIENTS, "send_queue": 600},
  "inference": {"batch_max": 64}, "log": {"level": "warn"}}
 JSON
-build/bin/behaved --check-config "$CFG" >/dev/null || { echo "soak.sh: the generated config is invalid: $CFG" >&2; exit 1; }
+"$BUILD_DIR/bin/behaved" --check-config "$CFG" >/dev/null || { echo "soak.sh: the generated config is invalid: $CFG" >&2; exit 1; }
 
 LOG="$OUT_DIR/daemon.log"
-build/bin/behaved --config "$CFG" 2>"$LOG" & PID=$!
+"$BUILD_DIR/bin/behaved" --config "$CFG" 2>"$LOG" & PID=$!
 cleanup() {
   if kill -0 "$PID" 2>/dev/null; then kill -KILL "$PID" 2>/dev/null || true; fi
   rm -f "$CFG"
@@ -151,7 +157,7 @@ echo "soak.sh: behaved pid $PID on 127.0.0.1:$HTTP (Greta ZeroMQ $ZMQ), $(nproc)
 echo "soak.sh: AUDIO_HOURS=$AUDIO_HOURS CYCLES=$CYCLES STREAMS=$STREAMS SAMPLE_S=$SAMPLE_S UTTERANCE_S=$UTTERANCE_S WARMUP_PCT=$WARMUP_PCT"
 
 rc=0
-build/bin/soak --port "$HTTP" --pid "$PID" --audio-hours "$AUDIO_HOURS" --cycles "$CYCLES" --streams "$STREAMS" \
+"$BUILD_DIR/bin/soak" --port "$HTTP" --pid "$PID" --audio-hours "$AUDIO_HOURS" --cycles "$CYCLES" --streams "$STREAMS" \
   --sample-s "$SAMPLE_S" --utterance-s "$UTTERANCE_S" --utterances-per-conn "$UTTERANCES_PER_CONN" \
   --churn-threads "$CHURN_THREADS" --max-churn-failures "$MAX_CHURN_FAILURES" \
   --warmup-pct "$WARMUP_PCT" --rss-growth-pct "$RSS_GROWTH_PCT" \
