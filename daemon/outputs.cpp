@@ -25,7 +25,7 @@ void Outputs::start() {
   }
   if (cfg_.greta_zmq.enabled) {
     zmq_ = std::make_unique<net::GretaZmqPublisher>(cfg_.greta_zmq, log);  // throws net::BindError naming the endpoint
-    spdlog::info("greta.zmq: PUB on {}", zmq_->endpoint());
+    spdlog::info("greta.zmq: PUB on {} (XPUB: the HEADER first to every subscriber)", zmq_->endpoint());
   }
   if (cfg_.greta_asap.enabled) {
     asap_ = std::make_unique<net::GretaAsapClient>(cfg_.greta_asap, log);

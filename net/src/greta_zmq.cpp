@@ -40,7 +40,7 @@ std::string greta_data_line(std::uint64_t frame, const std::array<float, core::k
 }
 
 struct GretaZmqPublisher::Impl {
-  Impl(const GretaZmqConfig& c, std::shared_ptr<spdlog::logger> l) : cfg(c), log(std::move(l)), ctx(1), sock(ctx, zmq::socket_type::pub) {}
+  Impl(const GretaZmqConfig& c, std::shared_ptr<spdlog::logger> l) : cfg(c), log(std::move(l)), ctx(1), sock(ctx, zmq::socket_type::xpub) {}
 
   GretaZmqConfig cfg;
   std::shared_ptr<spdlog::logger> log;
@@ -51,10 +51,21 @@ struct GretaZmqPublisher::Impl {
 
   std::uint64_t frame = 0;  // sender thread only
   std::atomic<std::uint64_t> headers{0}, data{0}, neutral{0}, send_failed{0}, bad_frames{0}, last_frame{0};
+  std::uint64_t subscriptions = 0;  // sender thread only
   RateLimitedLog send_log, frame_log;
   std::unique_ptr<PacedSender> sender;  // the last member: started last, destroyed first
 
+  // XPUB queues a message for each subscription and unsubscription (the first and the last of a
+  // topic): read them, or they pile up with every subscriber that comes and goes.
+  void drain_subscriptions() {
+    try {
+      zmq::message_t m;
+      while (sock.recv(m, zmq::recv_flags::dontwait)) ++subscriptions;
+    } catch (const zmq::error_t&) {
+    }
+  }
   void send(const std::string& s) {
+    drain_subscriptions();
     try {
       if (!sock.send(zmq::buffer(s), zmq::send_flags::dontwait)) {
         ++send_failed;
@@ -95,6 +106,9 @@ GretaZmqPublisher::GretaZmqPublisher(const GretaZmqConfig& cfg, std::shared_ptr<
   try {
     im.sock.set(zmq::sockopt::sndhwm, cfg.sndhwm);
     im.sock.set(zmq::sockopt::linger, 0);
+    // Every subscriber's first message is the HEADER: libzmq writes it into the new connection
+    // before anything published (Greta's reader warns for every DATA line before a HEADER).
+    im.sock.set(zmq::sockopt::xpub_welcome_msg, im.header);
     im.sock.bind(cfg.endpoint);
     im.bound = im.sock.get(zmq::sockopt::last_endpoint);
   } catch (const zmq::error_t& e) {

@@ -312,15 +312,19 @@ TEST(GretaZmq, HeaderIsByteExactRepeatsEverySecondAndIdleSendsNeutralAt30Fps) {
   ASSERT_EQ(pub.endpoint().rfind("tcp://127.0.0.1:", 0), 0u) << pub.endpoint();
   Sub sub(pub.endpoint());
   std::vector<Sub::Msg> headers, data;
+  bool header_first = false;
   const auto until = Clock::now() + 2300ms;
   while (Clock::now() < until) {
     auto m = sub.recv(200ms);
     if (!m) continue;
+    if (headers.empty() && data.empty()) header_first = m->text.rfind("HEADER:", 0) == 0;
     (m->text.rfind("HEADER:", 0) == 0 ? headers : data).push_back(*m);
   }
-  ASSERT_GE(headers.size(), 2u);
+  EXPECT_TRUE(header_first) << "a subscriber's first message is the HEADER";
+  // The first is the subscriber's own (at its connection), then the periodic ones.
+  ASSERT_GE(headers.size(), 3u);
   for (const auto& h : headers) EXPECT_EQ(h.text, core::greta_zmq_header());
-  for (std::size_t i = 1; i < headers.size(); ++i) EXPECT_NEAR(ms_between(headers[i - 1].at, headers[i].at), 1000, 150);
+  for (std::size_t i = 2; i < headers.size(); ++i) EXPECT_NEAR(ms_between(headers[i - 1].at, headers[i].at), 1000, 150);
 
   // Neutral frames: values neutral, frame numbers consecutive, timestamp (frame − 1)/30, ≈ 30 fps.
   ASSERT_GE(data.size(), 50u);
@@ -338,6 +342,30 @@ TEST(GretaZmq, HeaderIsByteExactRepeatsEverySecondAndIdleSendsNeutralAt30Fps) {
   EXPECT_NEAR(fps, 30, 3);
   EXPECT_GT(pub.counters().neutral, 0u);
   EXPECT_EQ(pub.counters().data, 0u);
+}
+
+// Greta's reader warns for every DATA line before its first HEADER: a subscriber that connects
+// while frames flow (here neutral ones at 30 fps, headers only every 10 s) gets the HEADER first,
+// at once, every time; and the subscriptions of subscribers that come and go do not pile up.
+TEST(GretaZmq, ALateSubscribersFirstMessageIsTheHeader) {
+  auto cfg = test_config();
+  cfg.header_interval_s = 10;
+  GretaZmqPublisher pub(cfg);
+  std::this_thread::sleep_for(300ms);  // DATA flowing before anyone listens
+  for (int i = 0; i < 12; ++i) {
+    Sub late(pub.endpoint());
+    const auto t0 = Clock::now();
+    auto first = late.recv(2000ms);
+    ASSERT_TRUE(first) << "subscriber " << i << ": nothing within 2 s";
+    EXPECT_EQ(first->text, core::greta_zmq_header()) << "subscriber " << i << " got first: " << first->text.substr(0, 40);
+    EXPECT_LT(ms_between(t0, first->at), 500) << "subscriber " << i;
+    auto second = late.recv(1000ms);
+    ASSERT_TRUE(second);
+    EXPECT_EQ(second->text.rfind("DATA:", 0), 0u) << second->text.substr(0, 40);
+    std::this_thread::sleep_for(std::chrono::milliseconds(37 * (i % 3)));  // connect at varied phases of the 30 fps
+  }
+  EXPECT_GT(pub.counters().neutral, 12u);
+  EXPECT_EQ(pub.counters().send_failed, 0u);
 }
 
 TEST(GretaZmq, DataCountsFromOneWithPublisherTimestamps) {

@@ -1,6 +1,7 @@
-// Greta "OpenFace2 Output Stream Reader" publisher over ZeroMQ (protocols.md §4.1): a PUB socket
-// bound on greta.zmq.endpoint, single-part strings from core::greta_zmq_header() and
-// core::greta_zmq_data(): HEADER at bind and every header_interval_s, DATA per source frame with
+// Greta "OpenFace2 Output Stream Reader" publisher over ZeroMQ (protocols.md §4.1): an XPUB socket
+// (a PUB to its subscribers) bound on greta.zmq.endpoint, single-part strings from
+// core::greta_zmq_header() and core::greta_zmq_data(): HEADER as each subscriber's first message
+// (ZMQ_XPUB_WELCOME_MSG), at bind and every header_interval_s, DATA per source frame with
 // the publisher's own frame counter (from 1, never reset, timestamp (frame − 1)/30), and neutral
 // frames (core::neutral_values()) at 30 fps once no source frame came for idle_after_s (67 ms).
 //
