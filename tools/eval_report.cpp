@@ -292,8 +292,21 @@ bool write_report(const std::string& dir, const core::evaluation::Result& result
     << "<li>Halves for distribution metrics: " << esc(report["halves"]["rule"].get<std::string>()) << "</li>"
     << "<li>Normalised units: " << esc(report["normalisation"].get<std::string>()) << "</li>"
     << "<li>Mean pose: " << esc(report["mean_pose"].get<std::string>()) << "</li>"
-    << "<li>FGD encoder sha256 <code>" << esc(report["fgd_encoder"]["sha256"].get<std::string>()) << "</code>, trained on "
-    << esc(report["fgd_encoder"]["trained_on"].get<std::string>()) << " (" << report["fgd_encoder"]["windows"] << " windows)</li></ul>\n";
+    << (report["fgd_encoder"]["sha256"].get<std::string>().empty()
+            ? "<li>FGD not scored: " + esc(report["fgd_encoder"]["trained_on"].get<std::string>()) + "</li>"
+            : "<li>FGD encoder sha256 <code>" + esc(report["fgd_encoder"]["sha256"].get<std::string>()) + "</code>, trained on " +
+                  esc(report["fgd_encoder"]["trained_on"].get<std::string>()) + " (" +
+                  report["fgd_encoder"]["windows"].dump() + " windows)</li>");
+  if (report.contains("coverage")) {
+    const auto& w = report["coverage"]["whole_windows"];
+    h << "<li>Windowed metrics (FGD, diversity): " << w["files"] << " file(s), " << w["frames"] << " frames";
+    if (!w["left_out"].empty()) {
+      h << "; left out, shorter than one " << w["window_frames"] << "-frame window:";
+      for (const auto& n : w["left_out"]) h << " <code>" << esc(n.get<std::string>()) << "</code>";
+    }
+    h << "</li>";
+  }
+  h << "</ul>\n";
   for (const auto& w : report["warnings"]) h << "<p class=\"warn\">warning: " << esc(w.get<std::string>()) << "</p>\n";
 
   h << "<section><h2>Summary</h2><table id=\"summary\"><tr><th>metric</th>";

@@ -24,6 +24,8 @@
 #include "behave/core/evaluation.hpp"
 #include "behave/core/fgd.hpp"
 #include "behave/core/manifest.hpp"
+#include "behave/core/metrics/diversity.hpp"
+#include "behave/core/metrics/statistics.hpp"
 #include "behave/features/audio.hpp"
 #include "behave/features/extractor.hpp"
 #include "eval_report.hpp"
@@ -86,10 +88,7 @@ core::BehaviourTrack read_track(const std::string& path, const std::string& what
   if (!t.first_non_finite.empty())
     throw EvaluationError(what + ": " + t.first_non_finite +
                           " is NaN or infinite (OpenFace writes finite numbers; fix or remove the row)");
-  if (t.y.size() < static_cast<std::size_t>(core::kWindowFrames))
-    throw EvaluationError(what + ": " + path + " has " + std::to_string(t.y.size()) + " frames (" +
-                          std::to_string(static_cast<double>(t.y.size()) / double(core::kFps)).substr(0, 5) +
-                          " s), shorter than one 120-frame window (4 s)");
+  // Shorter than one 120-frame window: used by every metric but the windowed ones (report "coverage").
   const auto valid = static_cast<std::size_t>(std::count(t.valid.begin(), t.valid.end(), 1));
   if (valid == 0)
     throw EvaluationError(what + ": " + path + ": no valid frame (success, confidence and ranges, model.md §11)");
@@ -240,8 +239,9 @@ ev::Inputs read_inputs(const EvaluateArgs& a, const std::function<void(const std
   return in;
 }
 
-// The FGD encoder: loaded, or trained on real windows (the training split when given) and saved.
-core::FgdEncoder load_or_train_fgd(const EvaluateArgs& a, const ev::Inputs& in, const ev::Progress& progress) {
+// The FGD encoder: loaded, or trained on real windows (the training split when given) and saved;
+// none when there is no real window to train it on (every real file shorter than 4 s).
+std::optional<core::FgdEncoder> load_or_train_fgd(const EvaluateArgs& a, const ev::Inputs& in, const ev::Progress& progress) {
   if (!a.fgd_encoder.empty() && fs::exists(fs::path(a.fgd_encoder) / "fgd.json")) {
     std::optional<core::FgdEncoder> fgd;
     try {
@@ -250,7 +250,12 @@ core::FgdEncoder load_or_train_fgd(const EvaluateArgs& a, const ev::Inputs& in, 
       throw EvaluationError(std::string("--fgd-encoder: ") + e.what());
     }
     progress.step("FGD encoder " + a.fgd_encoder + " (sha256 " + fgd->hash().substr(0, 12) + "…)");
-    return std::move(*fgd);
+    return fgd;
+  }
+  std::string source;
+  if (ev::fgd_training_windows(in, a.options, &source) == 0) {
+    progress.step("FGD not scored: no window of 120 valid frames (4 s) to train its encoder on in " + source);
+    return std::nullopt;
   }
   core::FgdEncoder fgd = ev::train_fgd_encoder(in, a.options, progress);
   fgd.save(a.fgd_encoder.empty() ? (fs::path(a.output) / "fgd-encoder").string() : a.fgd_encoder);
@@ -271,8 +276,15 @@ int run_evaluate(const EvaluateArgs& a) {
   ev::Result result;
   try {
     const ev::Inputs in = read_inputs(a, progress.step);
-    const core::FgdEncoder fgd = load_or_train_fgd(a, in, progress);
-    result = ev::evaluate(in, a.options, fgd, progress);
+    const std::optional<core::FgdEncoder> fgd = load_or_train_fgd(a, in, progress);
+    result = ev::evaluate(in, a.options, fgd ? &*fgd : nullptr, progress);
+    const json& cov = result.report["coverage"]["whole_windows"];
+    if (!cov["left_out"].empty())
+      progress.step(std::to_string(cov["left_out"].size()) + " of " + std::to_string(in.real.size()) +
+                    " real file(s) shorter than one 120-frame window (4 s of valid frames): left out of FGD and "
+                    "diversity (" + std::to_string(cov["files"].get<std::size_t>()) + " file(s), " +
+                    std::to_string(cov["frames"].get<std::size_t>()) + " frames), used by every other metric (" +
+                    std::to_string(in.real.size()) + " file(s), " + std::to_string(m::count_valid(in.real)) + " frames)");
   } catch (const EvaluationError& e) {
     std::fprintf(stderr, "behave evaluate: %s\n", e.what());
     return 1;

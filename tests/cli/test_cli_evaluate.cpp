@@ -238,12 +238,6 @@ TEST_F(CliEvaluate, BadInputGetsAnErrorNamingTheFileAndTheProblem) {
   EXPECT_NE(r.err.find("utt1"), std::string::npos) << r.err;
 
   auto lines = lines_of(dir_ + "/copy/utt0.gen.csv");
-  fs::create_directories(dir_ + "/bad_short");
-  write_lines(dir_ + "/bad_short/one.csv", std::vector<std::string>(lines.begin(), lines.begin() + 101));
-  r = run_program("behave", {"evaluate", "--real", dir_ + "/bad_short/one.csv", "--generated", dir_ + "/bad_short/one.csv", "--fgd-min-steps", "0", "-q",
-                             "-o", dir_ + "/bad_report_short"});
-  EXPECT_EQ(r.exit_code, 1);
-  EXPECT_NE(r.err.find("shorter than one 120-frame window"), std::string::npos) << r.err;
 
   auto head = split(lines[0]);
   for (auto& l : lines) {
@@ -292,6 +286,69 @@ PageResult open_page(const std::string& file, const std::vector<std::string>& ex
 }
 
 }  // namespace
+
+// Files shorter than one 120-frame window (common in speech corpora) are used by every metric
+// but the windowed ones, and the report says how many files and frames each kind used.
+TEST_F(CliEvaluate, ShortFilesAreLeftOutOfTheWindowedMetricsOnly) {
+  const std::string real = dir_ + "/short_real", gen = dir_ + "/short_gen";
+  fs::create_directories(real);
+  fs::create_directories(gen);
+  std::size_t total = 0;
+  for (const auto& e : fs::directory_iterator(dir_ + "/real")) {
+    if (e.path().extension() != ".csv") continue;
+    fs::copy_file(e.path(), real + "/" + e.path().filename().string());
+    total += lines_of(e.path().string()).size() - 1;
+  }
+  const auto lines = lines_of(dir_ + "/real/utt0.csv");
+  write_lines(real + "/short3s.csv", std::vector<std::string>(lines.begin(), lines.begin() + 1 + 90));  // 3 s
+  write_lines(real + "/short1s.csv", std::vector<std::string>(lines.begin(), lines.begin() + 1 + 30));  // 1 s
+  total += 90 + 30;
+  derive(real, gen, [](std::vector<std::string>&, std::size_t) {});
+  const std::string out = dir_ + "/short_report";
+  const RunResult r = run_program("behave", {"evaluate", "--real", real, "--generated", "copy=" + gen, "--fgd-epochs", "2",
+                                             "--fgd-min-steps", "0", "-o", out},
+                                  300);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("2 of 6 real file(s) shorter than one 120-frame window"), std::string::npos) << r.err;
+  const json rep = json::parse(read(out + "/report.json"));
+  const json& cov = rep["coverage"];
+  EXPECT_EQ(cov["every_other"]["files"], 6);
+  EXPECT_EQ(cov["every_other"]["frames"], total);
+  EXPECT_EQ(cov["whole_windows"]["files"], 4);
+  EXPECT_EQ(cov["whole_windows"]["frames"], total - 120);
+  EXPECT_EQ(cov["whole_windows"]["left_out"], json::array({"short1s", "short3s"}));
+  EXPECT_EQ(rep["inputs"]["frames"], total);
+  // The copy scores as GT on every metric, FGD included (on the windows of the long files).
+  json copy, gt;
+  for (const auto& c : rep["conditions"]) {
+    if (c["name"] == "copy") copy = c["metrics"];
+    if (c["name"] == "GT") gt = c["metrics"];
+  }
+  ASSERT_TRUE(copy.is_object() && gt.is_object()) << rep.dump().substr(0, 400);
+  ASSERT_TRUE(copy["fgd"]["value"].is_number()) << copy["fgd"].dump();
+  EXPECT_EQ(copy["fgd"], gt["fgd"]);
+  EXPECT_EQ(copy["kde"], gt["kde"]);
+  const std::string html = read(out + "/index.html");
+  EXPECT_NE(html.find("left out, shorter than one 120-frame window: <code>short1s</code> <code>short3s</code>"), std::string::npos);
+
+  // Only short files: no encoder can be trained; FGD is not scored, everything else is.
+  fs::create_directories(dir_ + "/only_short");
+  write_lines(dir_ + "/only_short/one.csv", std::vector<std::string>(lines.begin(), lines.begin() + 101));
+  const RunResult s = run_program("behave", {"evaluate", "--real", dir_ + "/only_short/one.csv", "--generated",
+                                             dir_ + "/only_short/one.csv", "--fgd-min-steps", "0", "-o", dir_ + "/only_short_report"},
+                                  300);
+  ASSERT_EQ(s.exit_code, 0) << s.err;
+  EXPECT_NE(s.err.find("FGD not scored: no window of 120 valid frames (4 s) to train its encoder on in the real B half"),
+            std::string::npos)
+      << s.err;
+  const json rs = json::parse(read(dir_ + "/only_short_report/report.json"));
+  EXPECT_EQ(rs["coverage"]["whole_windows"]["files"], 0);
+  EXPECT_EQ(rs["coverage"]["every_other"]["frames"], 100);
+  for (const auto& c : rs["conditions"]) {
+    EXPECT_TRUE(c["metrics"]["fgd"]["value"].is_null()) << c["name"];
+    EXPECT_TRUE(c["metrics"]["kde"]["raw"]["forward"].is_object()) << c["name"];
+  }
+}
 
 TEST_F(CliEvaluate, TheConsoleCheckSeesErrors) {
   // The check below can fail: a page that logs an error and throws is caught.

@@ -13,6 +13,8 @@
 #include <vector>
 
 #include "behave/core/behaviour.hpp"
+#include "behave/core/metrics/diversity.hpp"
+#include "behave/core/metrics/statistics.hpp"
 #include "behave/core/rng.hpp"
 #include "behave/version.hpp"
 #include "protocol.hpp"
@@ -197,6 +199,25 @@ json invalid_frames_json(const Inputs& in) {
   return o;
 }
 
+// Which files and frames each kind of metric used: the windowed ones (FGD, diversity) only the
+// files with a window of kWindowFrames valid frames.
+json coverage_json(const Inputs& in) {
+  std::size_t files_w = 0, frames_w = 0;
+  json short_files = json::array();
+  for (std::size_t i = 0; i < in.real.size(); ++i) {
+    const std::size_t v = m::count_valid({in.real[i]});
+    if (!m::extract_windows(in.real[i], kWindowFrames, 30).empty()) {  // the hop the scoring uses
+      ++files_w;
+      frames_w += v;
+    } else {
+      short_files.push_back(in.names[i]);
+    }
+  }
+  return {{"every_other", {{"files", in.real.size()}, {"frames", m::count_valid(in.real)}}},
+          {"whole_windows", {{"metrics", {"fgd", "diversity"}}, {"files", files_w}, {"frames", frames_w},
+                             {"window_frames", kWindowFrames}, {"left_out", short_files}}}};
+}
+
 }  // namespace
 
 namespace detail {
@@ -226,6 +247,17 @@ std::vector<std::size_t> derangement(std::size_t n, std::uint64_t seed) {
   return p;
 }
 
+std::size_t fgd_training_windows(const Inputs& inputs, const Options& options, std::string* source) {
+  const Prepared in = prepare(inputs, options);
+  FgdInfo info;
+  info.norm_min = in.norm_min;
+  info.norm_max = in.norm_max;
+  if (source)
+    *source = inputs.train_real.empty() ? "the real B half of the test files (no --train-real given)"
+                                        : "the --train-real files " + inputs.train_real_source;
+  return detail::fgd_windows(inputs.train_real.empty() ? in.real_b : inputs.train_real, info, 9).size();
+}
+
 FgdEncoder train_fgd_encoder(const Inputs& inputs, const Options& options, const Progress& progress) {
   const Prepared in = prepare(inputs, options);
   FgdInfo info;
@@ -246,6 +278,10 @@ FgdEncoder train_fgd_encoder(const Inputs& inputs, const Options& options, const
 }
 
 Result evaluate(const Inputs& inputs, const Options& options, const FgdEncoder& fgd, const Progress& progress) {
+  return evaluate(inputs, options, &fgd, progress);
+}
+
+Result evaluate(const Inputs& inputs, const Options& options, const FgdEncoder* fgd, const Progress& progress) {
   const Prepared in = prepare(inputs, options);
   const detail::Context ctx = detail::context_of(in, fgd);
   json pairing;
@@ -277,9 +313,14 @@ Result evaluate(const Inputs& inputs, const Options& options, const FgdEncoder& 
   report["normalisation"] = in.norm_source;
   report["mean_pose"] = in.mean_pose_source;
   report["max_frames"] = options.max_frames;
-  const FgdInfo& fi = fgd.info();
-  report["fgd_encoder"] = {{"sha256", fgd.hash()}, {"trained_on", fi.trained_on}, {"windows", fi.windows},
-                           {"epochs", fi.epochs}, {"final_loss", fi.final_loss}, {"seed", fi.seed}};
+  if (fgd) {
+    const FgdInfo& fi = fgd->info();
+    report["fgd_encoder"] = {{"sha256", fgd->hash()}, {"trained_on", fi.trained_on}, {"windows", fi.windows},
+                             {"epochs", fi.epochs}, {"final_loss", fi.final_loss}, {"seed", fi.seed}};
+  } else {
+    report["fgd_encoder"] = {{"sha256", ""}, {"trained_on", "none: no real file has a window of 120 valid frames"}, {"windows", 0}};
+  }
+  report["coverage"] = coverage_json(inputs);
   report["conditions"] = cj;
   report["warnings"] = inputs.warnings;
   return r;

@@ -156,12 +156,15 @@ std::vector<FgdWindow> fgd_windows(const std::vector<metrics::Sequence>& seqs, c
   return out;
 }
 
-Context context_of(const Prepared& in, const FgdEncoder& fgd) {
+Context context_of(const Prepared& in, const FgdEncoder* fgd) {
   Context ctx;
   ctx.in = &in;
-  ctx.fgd = &fgd;
+  ctx.fgd = fgd;
   ctx.real_b_norm = normalised(in.real_b, in.norm_min, in.norm_max);
-  ctx.real_b_latents = fgd.encode(fgd_windows(in.real_b, fgd.info(), 30));
+  if (fgd) {
+    const auto w = fgd_windows(in.real_b, fgd->info(), 30);
+    if (!w.empty()) ctx.real_b_latents = fgd->encode(w);
+  }
   ctx.gt_dynamics = m::acceleration_jerk(in.inputs.real, true);
   ctx.real_b_blinks = m::blink_stats(in.real_b);
   ctx.real_b_au = m::au_activation(in.real_b);
@@ -203,7 +206,10 @@ json condition_metrics(const Condition& c, const Context& ctx, PlotData& pd) {
     pd.pca_explained = p.explained_ratio;
   }
   // §4.1 FGD.
-  {
+  if (!ctx.fgd) {
+    M["fgd"] = {{"value", nullptr}, {"windows", 0}, {"windows_real", 0},
+                {"note", "no FGD encoder: no real file has a window of 120 valid frames to train one on"}};
+  } else {
     const auto w = fgd_windows(c.half_a, ctx.fgd->info(), 30);
     if (w.size() >= 2 && ctx.real_b_latents.size() >= 2) {
       M["fgd"] = {{"value", num(fgd_of(ctx.fgd->encode(w), ctx.real_b_latents))}, {"windows", w.size()},

@@ -138,11 +138,23 @@ std::vector<std::size_t> derangement(std::size_t n, std::uint64_t seed);
 // Its hash is empty until the caller saves it. Throws std::invalid_argument on bad options or
 // inputs (as evaluate), EvaluationError when there is no window.
 FgdEncoder train_fgd_encoder(const Inputs& inputs, const Options& options, const Progress& progress = {});
+// The number of windows train_fgd_encoder would train on (0: it would throw), and in `source`
+// which files they come from.
+std::size_t fgd_training_windows(const Inputs& inputs, const Options& options, std::string* source = nullptr);
 
 // Every condition and every metric: GT, GT-mismatched and mean pose, then one condition per
 // generated set, each scored with `fgd` (trained by train_fgd_encoder or loaded; the report
 // records its hash). Throws std::invalid_argument on bad options (Options::validate) or
 // inconsistent inputs (sizes that differ, a label taken twice or a control condition's name).
 Result evaluate(const Inputs& inputs, const Options& options, const FgdEncoder& fgd, const Progress& progress = {});
+// The same without an FGD encoder (fgd nullptr: no real file has a whole window to train one
+// on): FGD is reported as not scored, every other metric as above.
+Result evaluate(const Inputs& inputs, const Options& options, const FgdEncoder* fgd, const Progress& progress = {});
+
+// Files shorter than one 120-frame window of valid frames are used by every metric but the
+// windowed ones (FGD, diversity across inputs), which leave them out. The report's "coverage"
+// says how many files and frames each kind of metric used: whole_windows (the files and frames
+// that have at least one window), every_other (all files and valid frames), and the names of the
+// files left out of the windowed metrics.
 
 }  // namespace behave::core::evaluation
