@@ -6,7 +6,7 @@ set -euo pipefail
 
 PACKAGES=(
   # toolchain
-  build-essential cmake ninja-build ccache pkg-config git curl
+  build-essential cmake ninja-build ccache pkg-config git curl time
   # neural networks, with OpenBLAS as the BLAS (the reference BLAS is 7-9x slower)
   libtorch-dev libopenblas0-pthread
   # audio: microphone, files, resampling, FFT

@@ -138,8 +138,12 @@ target_include_directories(test_net_http PRIVATE ${CMAKE_SOURCE_DIR}/net/src ${C
 
 # behaved links neither core/train nor core/eval: none of their symbols is in its binary.
 add_test(NAME build.DaemonLinksNeitherTrainerNorEvaluation
-         COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/linkage/daemon_links.sh $<TARGET_FILE:behaved> $<TARGET_FILE:behave>)
+         COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/linkage/daemon_links.sh $<TARGET_FILE:behaved> $<TARGET_FILE:behave-torch>)
 set_tests_properties(build.DaemonLinksNeitherTrainerNorEvaluation PROPERTIES LABELS "cli")
+# behave links no LibTorch (it executes behave-torch for the commands that need networks).
+add_test(NAME build.BehaveLinksNoLibTorch
+         COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/linkage/behave_links.sh $<TARGET_FILE:behave> $<TARGET_FILE:behave-torch>)
+set_tests_properties(build.BehaveLinksNoLibTorch PROPERTIES LABELS "cli")
 
 # The unit file's hardening: systemd-analyze's exposure score (0 = locked down, 10 = none) must
 # stay at most 2.5 (it is 1.8: MemoryDenyWriteExecute is off for oneDNN's JIT, the audio devices

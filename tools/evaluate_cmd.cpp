@@ -2,6 +2,7 @@
 // audio), runs the evaluation protocol (behave/core/evaluation.hpp) and writes the report:
 // report.json with every number, channels.csv, SVG plots and index.html.
 #include "evaluate_cmd.hpp"
+#include "commands.hpp"
 
 #include <algorithm>
 #include <cctype>
@@ -330,10 +331,7 @@ void add_evaluate_command(CLI::App& app, int& exit_code) {
   auto a = std::make_shared<EvaluateArgs>();
   CLI::App* cmd = app.add_subcommand(
       "evaluate",
-      "Compare generated behaviour with real behaviour (evaluation.md): KDE log-likelihood, PCA, FGD, acceleration and jerk, "
-      "velocity-histogram Hellinger distance, beat alignment, CCC/RMSE, blink and AU statistics, diversity; under the control "
-      "conditions GT, GT-mismatched and mean pose beside each generated set. Writes report.json, channels.csv, SVG plots and "
-      "index.html.");
+      kEvaluateDescription);
   cmd->add_option("--real", a->real, "Real behaviour: an OpenFace 2.x CSV or a directory of them (the test files)")->required();
   cmd->add_option("--generated", a->generated,
                   "Generated behaviour for the same files: a CSV or a directory, matched to the real files by name (NAME.csv or "

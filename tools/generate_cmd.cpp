@@ -1,4 +1,5 @@
 #include "generate_cmd.hpp"
+#include "commands.hpp"
 
 #include <unistd.h>
 
@@ -132,8 +133,7 @@ int run_generate(const GenerateArgs& a) {
 void add_generate_command(CLI::App& app, int& exit_code) {
   auto a = std::make_shared<GenerateArgs>();
   CLI::App* cmd = app.add_subcommand("generate",
-                                     "Generate facial behaviour (AUs, head rotation, gaze) for a whole recording with a trained "
-                                     "bundle: sliding 120-frame windows, stitched, denormalised and post-processed.");
+                                     kGenerateDescription);
   cmd->add_option("IN", a->input, "Speech audio file")->required();
   cmd->add_option("-m,--model", a->bundle, "Model bundle directory")->required();
   cmd->add_option("-o,--output", a->output, "Output file")->required();

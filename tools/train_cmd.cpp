@@ -1,4 +1,5 @@
 #include "train_cmd.hpp"
+#include "commands.hpp"
 
 #include <unistd.h>
 
@@ -252,8 +253,7 @@ void add_train_command(CLI::App& app, int& exit_code) {
   auto a = std::make_shared<TrainArgs>();
   CLI::App* cmd = app.add_subcommand(
       "train",
-      "Train a model bundle on a corpus: a directory of NAME.wav + NAME.csv pairs, the CSV being OpenFace 2.x "
-      "FeatureExtraction output (optional corpus.json: name, speakers, split).");
+      kTrainDescription);
   cmd->add_option("CORPUS", a->corpus, "Corpus directory")->required()->check(CLI::ExistingDirectory);
   cmd->add_option("--model", a->model, "aed (m2), ed (m2 without discriminator) or cgan (m1)")
       ->check(CLI::IsMember({"aed", "ed", "cgan"}))
@@ -307,7 +307,7 @@ void add_train_command(CLI::App& app, int& exit_code) {
 }
 
 void add_model_command(CLI::App& app, int& exit_code) {
-  CLI::App* cmd = app.add_subcommand("model", "Inspect model bundles");
+  CLI::App* cmd = app.add_subcommand("model", kModelDescription);
   cmd->require_subcommand(1);
   auto dir = std::make_shared<std::string>();
   auto json = std::make_shared<bool>(false);

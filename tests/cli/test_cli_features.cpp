@@ -78,6 +78,28 @@ TEST_F(Cli, HelpAndVersionTellTheTruth) {
   EXPECT_NE(r.out.find(std::string(behave::features::kExtractorVersion)), std::string::npos) << r.out;
 }
 
+// `behave` runs features and rules itself and executes behave-torch for the network commands:
+// the listing names all six, the network commands' own help and usage errors come through, and
+// the version is the same from both halves.
+TEST_F(Cli, EveryCommandIsListedAndTheNetworkOnesRunInBehaveTorch) {
+  RunResult r = run_program("behave", {"--help"});
+  ASSERT_EQ(r.exit_code, 0);
+  for (const char* c : {"features", "train", "generate", "rules", "evaluate", "model"})
+    EXPECT_NE(r.out.find(std::string("\n  ") + c + " "), std::string::npos) << c << " not listed:\n" << r.out;
+  r = run_program("behave", {"generate", "--help"});
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_NE(r.out.find("--model"), std::string::npos) << r.out;
+  r = run_program("behave", {"evaluate", "--help"});
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_NE(r.out.find("--fgd-encoder"), std::string::npos) << r.out;
+  EXPECT_EQ(run_program("behave", {"generate"}).exit_code, 2);  // a usage error, from behave-torch
+  r = run_program("behave", {"model", "info", path("no-such-bundle")});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("no-such-bundle: not a bundle directory"), std::string::npos) << r.err;
+  const RunResult v = run_program("behave", {"--version"}), vt = run_program("behave-torch", {"--version"});
+  EXPECT_EQ(v.out, vt.out);
+}
+
 TEST_F(Cli, UsageErrorsExitWith2) {
   EXPECT_EQ(run_program("behave", {}).exit_code, 2);
   EXPECT_EQ(run_program("behave", {"nonsense"}).exit_code, 2);
