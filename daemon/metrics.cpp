@@ -1,6 +1,10 @@
 #include "metrics.hpp"
 
+#include <sys/resource.h>
+#include <unistd.h>
+
 #include <cstdio>
+#include <fstream>
 #include <sstream>
 
 namespace behave::daemon {
@@ -68,6 +72,21 @@ std::string Metrics::text() const {
   for (const auto& [n, series] : gauges_) {
     head(n, "gauge");
     for (const auto& [lab, v] : series) o << n << (lab.empty() ? "" : "{" + lab + "}") << " " << fmt(v) << "\n";
+  }
+  // The process's own, under Prometheus's standard names (the load driver reads them).
+  {
+    rusage ru{};
+    ::getrusage(RUSAGE_SELF, &ru);
+    const double cpu = static_cast<double>(ru.ru_utime.tv_sec + ru.ru_stime.tv_sec) +
+                       1e-6 * static_cast<double>(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
+    o << "# HELP process_cpu_seconds_total User and system CPU time of the daemon\n# TYPE process_cpu_seconds_total counter\n"
+      << "process_cpu_seconds_total " << fmt(cpu) << "\n";
+    long pages_total = 0, pages_rss = 0;
+    std::ifstream statm("/proc/self/statm");
+    if (statm >> pages_total >> pages_rss)
+      o << "# HELP process_resident_memory_bytes Resident memory of the daemon\n# TYPE process_resident_memory_bytes gauge\n"
+        << "process_resident_memory_bytes " << fmt(static_cast<double>(pages_rss) * static_cast<double>(::sysconf(_SC_PAGESIZE)))
+        << "\n";
   }
   for (const auto& [n, h] : hists_) {
     head(n, "histogram");

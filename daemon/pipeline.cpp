@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <ctime>
 #include <deque>
 #include <map>
 #include <optional>
@@ -17,6 +18,16 @@
 namespace behave::daemon {
 
 namespace {
+// CPU time of the calling thread (the per-stage accounting: behave_stage_cpu_seconds_total).
+double thread_cpu_s() {
+  timespec ts{};
+  ::clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+constexpr const char* kStageHelp =
+    "CPU seconds spent per stage: features (resampling, features, windows), inference, postprocess (stitching, smoothing, "
+    "blink), serialise (frame JSON, queueing), release (handing frames to the outputs)";
+
 // What the announced latency adds for computing a hop's windows (measured: a window takes
 // 11-15 ms on one core with OpenBLAS, model.md §10).
 constexpr double kComputeMarginS = 0.020;
@@ -264,6 +275,10 @@ void Pipeline::worker_loop() {
     windows.clear();
     xbatch.clear();
     std::vector<Stream*> mine;
+    double cpu_features = 0, cpu_inference = 0, cpu_post = 0, cpu_serialise = 0;
+    std::size_t audio_in = 0;  // samples at the streams' own rates, summed as seconds below
+    double audio_s = 0;
+    double c0 = thread_cpu_s();
     for (auto& sp : snap) {
       if (sp->held) continue;  // waits for its previous epoch's end
       bool expected = false;
@@ -274,7 +289,9 @@ void Pipeline::worker_loop() {
       }
       mine.push_back(sp.get());
       try {
-        process(*sp, windows, xbatch);
+        audio_in = 0;
+        process(*sp, windows, xbatch, audio_in);
+        audio_s += static_cast<double>(audio_in) / sp->info.sample_rate;
       } catch (const std::exception& e) {
         spdlog::error("stream {}: {}", sp->info.id, e.what());
         metrics_.add("behave_stream_errors_total", "source=\"" + sp->info.source + "\"", 1, "Streams failed in the pipeline");
@@ -283,6 +300,8 @@ void Pipeline::worker_loop() {
         sp->reason = "stop";
       }
     }
+    double c1 = thread_cpu_s();
+    cpu_features = c1 - c0;
     // One call of the source for every window due now, in chunks of batch_max.
     for (std::size_t b0 = 0; b0 < windows.size(); b0 += static_cast<std::size_t>(opt_.batch_max)) {
       const std::size_t nb = std::min(windows.size() - b0, static_cast<std::size_t>(opt_.batch_max));
@@ -292,14 +311,26 @@ void Pipeline::worker_loop() {
       const auto t0 = Clock::now();
       source_.run_windows(xbatch.data() + b0 * per_x, static_cast<int>(nb), ybatch.data(), idx.data());
       const double dt = Seconds(Clock::now() - t0).count();
+      const double c2 = thread_cpu_s();
+      cpu_inference += c2 - c1;
       metrics_.observe("behave_inference_seconds", dt, "One batched inference call");
       metrics_.add("behave_windows_total", "", static_cast<double>(nb), "Windows run through the generator");
       metrics_.set("behave_last_batch_size", "", static_cast<double>(nb), "Windows in the last inference call");
       for (std::size_t b = 0; b < nb; ++b) windows[b0 + b].first->chain->accept(windows[b0 + b].second, ybatch.data() + b * per_y);
+      c1 = thread_cpu_s();
+      cpu_post += c1 - c2;
     }
     for (Stream* s : mine) {
       collect(*s);
       s->busy = false;
+    }
+    cpu_serialise = thread_cpu_s() - c1;
+    if (!mine.empty()) {
+      metrics_.add("behave_stage_cpu_seconds_total", "stage=\"features\"", cpu_features, kStageHelp);
+      metrics_.add("behave_stage_cpu_seconds_total", "stage=\"inference\"", cpu_inference, kStageHelp);
+      metrics_.add("behave_stage_cpu_seconds_total", "stage=\"postprocess\"", cpu_post, kStageHelp);
+      metrics_.add("behave_stage_cpu_seconds_total", "stage=\"serialise\"", cpu_serialise, kStageHelp);
+      metrics_.add("behave_audio_seconds_total", "", audio_s, "Seconds of audio processed (every stream)");
     }
     maybe_trim_heap();
   }
@@ -321,7 +352,8 @@ void Pipeline::maybe_trim_heap() {
 #endif
 }
 
-void Pipeline::process(Stream& s, std::vector<std::pair<Stream*, std::uint64_t>>& windows, std::vector<float>& xbatch) {
+void Pipeline::process(Stream& s, std::vector<std::pair<Stream*, std::uint64_t>>& windows, std::vector<float>& xbatch,
+                       std::size_t& samples) {
   std::vector<float> in;
   bool closing;
   {
@@ -329,6 +361,7 @@ void Pipeline::process(Stream& s, std::vector<std::pair<Stream*, std::uint64_t>>
     in.swap(s.input);
     closing = s.closing;
   }
+  samples = in.size();
   if (!in.empty()) s.chain->push_audio(in.data(), in.size());
   if (closing && !s.input_finished) {
     s.chain->finish();  // protocols.md §1.3: floor(n·30/rate) frames, the look-ahead padded with silence
@@ -441,11 +474,13 @@ void Pipeline::release_loop() {
       if (s.waiting.empty() && s.computed_all) finished.push_back(&s);
     }
     sent_by_source.clear();
+    const double r0 = due.empty() ? 0 : thread_cpu_s();
     for (auto& [s, f] : due) {
       for (Sink* k : sinks_) k->frame(s->info, f);
       ++s->released;
       sent_by_source[s->info.source] += 1;
     }
+    if (!due.empty()) metrics_.add("behave_stage_cpu_seconds_total", "stage=\"release\"", thread_cpu_s() - r0, kStageHelp);
     for (const auto& [source, n] : sent_by_source)
       metrics_.add("behave_frames_total", "source=\"" + source + "\"", n, "Frames sent");
     for (Stream* s : finished) emit_end(*s);

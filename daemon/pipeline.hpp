@@ -127,7 +127,9 @@ class Pipeline {
  private:
   void worker_loop();
   void release_loop();
-  void process(Stream& s, std::vector<std::pair<Stream*, std::uint64_t>>& windows, std::vector<float>& xbatch);
+  // `samples`: the audio it took (at the stream's rate).
+  void process(Stream& s, std::vector<std::pair<Stream*, std::uint64_t>>& windows, std::vector<float>& xbatch,
+               std::size_t& samples);
   void collect(Stream& s);
   void emit_end(Stream& s);
   void maybe_trim_heap();  // a worker, after its round

@@ -20,4 +20,19 @@ build/bin/behaved --config "$CFG" & PID=$!
 trap 'kill $PID 2>/dev/null; rm -f "$CFG"' EXIT
 for _ in $(seq 100); do curl -sf "http://127.0.0.1:$HTTP/healthz" >/dev/null && break; sleep 0.1; done
 echo "bench_daemon: model $MODEL, $STREAMS stream(s), $SECONDS_ s, $(nproc) cores"
+BEFORE=$(curl -sf "http://127.0.0.1:$HTTP/metrics")
 build/bin/load_streams "$HTTP" "$UDP" "$PID" "$STREAMS" "$SECONDS_"
+# Where the time went: the daemon's CPU over the run (after minus before: start-up excluded) per
+# pipeline stage (/metrics), in all and per second of stream audio, next to the whole process's.
+{ echo "$BEFORE" | sed 's/^/before /'; curl -sf "http://127.0.0.1:$HTTP/metrics"; } | awk '
+  { sign = 1; if ($1 == "before") { sign = -1; $0 = substr($0, 8) } }
+  /^behave_stage_cpu_seconds_total\{/ { match($0, /stage="[a-z]+"/); st = substr($0, RSTART + 7, RLENGTH - 8)
+    if (!(st in cpu)) order[++n] = st; cpu[st] += sign * $2 }
+  /^behave_audio_seconds_total / { audio += sign * $2 }
+  /^process_cpu_seconds_total / { proc += sign * $2 }
+  END {
+    if (audio <= 0) exit
+    printf "bench_daemon: daemon CPU %.2f s during the run for %.1f s of stream audio (%.2f ms per stream-second); by stage:\n", proc, audio, 1000 * proc / audio
+    for (i = 1; i <= n; ++i) { s = order[i]; tot += cpu[s]; printf "  %-12s %8.3f s  %6.3f ms per stream-second  %5.1f %%\n", s, cpu[s], 1000 * cpu[s] / audio, 100 * cpu[s] / proc }
+    printf "  %-12s %8.3f s  %6.3f ms per stream-second  %5.1f %% (the I/O threads: UDP, WebSocket, ZeroMQ; LibTorch pool threads; logging)\n", "other", proc - tot, 1000 * (proc - tot) / audio, 100 * (proc - tot) / proc
+  }'

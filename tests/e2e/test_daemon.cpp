@@ -251,6 +251,46 @@ TEST(DaemonE2E, AudioIngestedOverWebSocketComesBackAsFramesThenEnd) {
   EXPECT_EQ(d.wait(), 0) << d.log();
 }
 
+// Where the time goes (/metrics), with the bundled network: the CPU of every stage, the audio they
+// processed, the process's own CPU and memory under Prometheus's names.
+TEST(DaemonE2E, MetricsTellTheCpuOfEveryStage) {
+  Ports p;
+  Daemon d(config(p, {{"model", "models/default"}}));
+  WsClient ws;
+  ASSERT_TRUE(ws.connect(p.http, "/v1/ingest")) << ws.error();
+  ASSERT_TRUE(ws.send_text(R"({"type":"start","sample_rate":16000,"format":"s16le","stream":"tts"})"));
+  ASSERT_EQ(json::parse(ws.read(5).value_or("{}"))["type"], "hello");
+  send_speech(ws, 3.0);
+  ASSERT_TRUE(ws.send_text(R"({"type":"stop"})"));
+  const auto back = read_until(ws, 20, [](const json& m) { return m["type"] == "end"; });
+  ASSERT_FALSE(back.empty());
+  ASSERT_EQ(back.back()["type"], "end");
+  // The subscribers' release of the last frames may still be under way: wait for the stream's end.
+  for (int i = 0; i < 100 && http_get(p.http, "/metrics").body.find("behave_stage_cpu_seconds_total{stage=\"release\"}") ==
+                                 std::string::npos;
+       ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  // Where the time went (/metrics): the CPU of every stage, the audio they processed, the
+  // process's own CPU and memory under Prometheus's names.
+  const std::string metrics = http_get(p.http, "/metrics").body;
+  const auto value = [&](const std::string& series) {
+    const auto at = metrics.find("\n" + series + " ");
+    return at == std::string::npos ? -1.0 : std::stod(metrics.substr(at + series.size() + 2));
+  };
+  EXPECT_NEAR(value("behave_audio_seconds_total"), 3.0, 1e-6) << metrics;
+  double stages = 0;
+  for (const char* st : {"features", "inference", "postprocess", "serialise", "release"}) {
+    const double v = value(std::string("behave_stage_cpu_seconds_total{stage=\"") + st + "\"}");
+    EXPECT_GT(v, 0) << st << "\n" << metrics;
+    stages += v;
+  }
+  const double cpu = value("process_cpu_seconds_total");
+  EXPECT_GT(cpu, stages) << "the stages' CPU is part of the process's";
+  EXPECT_GT(value("process_resident_memory_bytes"), 20e6);
+  d.signal(SIGINT);
+  EXPECT_EQ(d.wait(), 0) << d.log();
+}
+
 TEST(DaemonE2E, AudioIngestedOverUdpProducesFramesForThatStream) {
   Ports p;
   Daemon d(config(p, {{"udp_in", {{"enabled", true}, {"bind", "127.0.0.1:" + std::to_string(p.udp_in)}}}}));
