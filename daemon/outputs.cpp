@@ -134,6 +134,10 @@ std::string Outputs::metrics_text() {
     for (std::size_t r = 0; r < st.packets.size(); ++r)
       metrics_.set("behave_udp_ingest_packets_total", "result=\"" + std::string(net::result_name(static_cast<net::UdpIngestResult>(r))) + "\"",
                    static_cast<double>(st.packets[r]), "UDP audio datagrams by result");
+    metrics_.set("behave_udp_kernel_drops_total", "", static_cast<double>(udp_in_->kernel_drops()),
+                 "UDP audio datagrams the kernel dropped (receive buffer full)");
+    metrics_.set("behave_udp_receive_buffer_bytes", "", static_cast<double>(udp_in_->receive_buffer_bytes()),
+                 "The UDP audio socket's receive buffer");
   }
   return metrics_.text();
 }

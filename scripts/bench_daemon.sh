@@ -30,8 +30,11 @@ build/bin/load_streams "$HTTP" "$UDP" "$PID" "$STREAMS" "$SECONDS_"
     if (!(st in cpu)) order[++n] = st; cpu[st] += sign * $2 }
   /^behave_audio_seconds_total / { audio += sign * $2 }
   /^process_cpu_seconds_total / { proc += sign * $2 }
+  /^behave_udp_kernel_drops_total / { kdrops += sign * $2 }
+  /^behave_udp_receive_buffer_bytes / { if (sign > 0) rcvbuf = $2 }
   END {
     if (audio <= 0) exit
+    printf "bench_daemon: UDP receive buffer %.0f KiB, datagrams dropped by the kernel %d\n", rcvbuf / 1024, kdrops
     printf "bench_daemon: daemon CPU %.2f s during the run for %.1f s of stream audio (%.2f ms per stream-second); by stage:\n", proc, audio, 1000 * proc / audio
     for (i = 1; i <= n; ++i) { s = order[i]; tot += cpu[s]; printf "  %-12s %8.3f s  %6.3f ms per stream-second  %5.1f %%\n", s, cpu[s], 1000 * cpu[s] / audio, 100 * cpu[s] / proc }
     printf "  %-12s %8.3f s  %6.3f ms per stream-second  %5.1f %% (the I/O threads: UDP, WebSocket, ZeroMQ; LibTorch pool threads; logging)\n", "other", proc - tot, 1000 * (proc - tot) / audio, 100 * (proc - tot) / proc

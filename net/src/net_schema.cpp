@@ -98,7 +98,7 @@ const Schema<UdpIngestConfig>& udp_in_schema() {
     t.add(integer<O>({"udp_in", "jitter_ms"}, &O::jitter_ms, 0, 1000, "reorder buffer, ms"));
     t.add(number<O>({"udp_in", "max_gap_s"}, &O::max_gap_s, 0.05, 60.0, "a larger jump in the sample clock ends the stream (gap), s"));
     t.add(number<O>({"udp_in", "idle_s"}, &O::idle_s, 0.1, 3600.0, "silence that ends a stream (idle), s"));
-    t.add(integer<O>({"udp_in", "max_streams"}, &O::max_streams, 1, 256, "concurrent UDP streams"));
+    t.add(integer<O>({"udp_in", "max_streams"}, &O::max_streams, 1, 256, "concurrent UDP streams; the receive buffer is sized for them (20 ms datagrams, jitter_ms or at least 100 ms)"));
     t.rule([](const O& o, const Paths& p) {
       const double jitter_s = o.jitter_ms / 1000.0;
       const std::string j = p({"udp_in", "jitter_ms"}) + " = " + std::to_string(o.jitter_ms);

@@ -10,10 +10,13 @@
 #include <boost/asio/post.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/strand.hpp>
+#include <linux/sock_diag.h>
+#include <sys/socket.h>
 #include <cmath>
 #include <cstring>
 #include <deque>
 #include <map>
+#include <mutex>
 #include <spdlog/logger.h>
 #include <stdexcept>
 #include <unordered_set>
@@ -453,11 +456,26 @@ struct UdpIngest::Impl : std::enable_shared_from_this<Impl> {
   std::vector<std::uint8_t> buf = std::vector<std::uint8_t>(65536);
   udp::endpoint from;
   std::uint16_t bound_port = 0;
+  std::size_t rcvbuf_wanted = 0, rcvbuf = 0;
+  // The socket's fd for kernel_drops() from other threads; -1 once closed (under fd_mu), the last
+  // count kept.
+  mutable std::mutex fd_mu;
+  int fd = -1;
+  mutable std::uint64_t last_drops = 0;
   bool stopped = false;  // strand only
   std::atomic<bool> stop_requested{false};
   Clock::time_point armed = Clock::time_point::max();
   std::uint64_t gen = 0;
   RateLimitedLog recv_log;
+
+  std::uint64_t kernel_drops_locked() const {  // under fd_mu
+    if (fd < 0) return last_drops;
+    std::uint32_t mem[SK_MEMINFO_VARS] = {};
+    socklen_t len = sizeof mem;
+    if (::getsockopt(fd, SOL_SOCKET, SO_MEMINFO, mem, &len) == 0 && len >= sizeof(std::uint32_t) * (SK_MEMINFO_DROPS + 1))
+      last_drops = mem[SK_MEMINFO_DROPS];
+    return last_drops;
+  }
 
   void receive() {
     sock.async_receive_from(asio::buffer(buf), from,
@@ -510,6 +528,30 @@ UdpIngest::UdpIngest(asio::io_context& io, const UdpIngestConfig& cfg, UdpIngest
   if (!ec) impl_->sock.bind(ep, ec);
   if (ec) throw BindError("udp_in.bind = \"" + cfg.bind + "\": cannot bind: " + ec.message());
   impl_->bound_port = impl_->sock.local_endpoint().port();
+  // A receive buffer that holds the configured jitter at max_streams: datagrams the I/O thread
+  // is late to read wait there instead of being dropped by the kernel.
+  const double hold_s = std::max(cfg.jitter_ms, 100) / 1000.0;
+  impl_->rcvbuf_wanted = std::max<std::size_t>(
+      212992, static_cast<std::size_t>(static_cast<double>(cfg.max_streams) * 50.0 * 2048.0 * hold_s));
+  impl_->rcvbuf_wanted = std::min<std::size_t>(impl_->rcvbuf_wanted, 256u << 20);
+  const int fd = impl_->sock.native_handle();
+  {
+    std::lock_guard<std::mutex> l(impl_->fd_mu);
+    impl_->fd = fd;
+  }
+  const int want = static_cast<int>(impl_->rcvbuf_wanted);
+  if (::setsockopt(fd, SOL_SOCKET, SO_RCVBUFFORCE, &want, sizeof want) != 0)
+    (void)::setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &want, sizeof want);
+  int got = 0;
+  socklen_t len = sizeof got;
+  if (::getsockopt(fd, SOL_SOCKET, SO_RCVBUF, &got, &len) == 0) impl_->rcvbuf = static_cast<std::size_t>(got) / 2;  // Linux reports it doubled
+  if (impl_->rcvbuf + 4096 < impl_->rcvbuf_wanted)
+    impl_->log->warn("udp_in: receive buffer {} KiB, short of the {} KiB that {} streams need for {:.0f} ms (raise "
+                     "net.core.rmem_max, or run with CAP_NET_ADMIN); datagrams beyond it are dropped by the kernel (counted)",
+                     impl_->rcvbuf / 1024, impl_->rcvbuf_wanted / 1024, cfg.max_streams, hold_s * 1000);
+  else
+    impl_->log->info("udp_in: receive buffer {} KiB ({} streams for {:.0f} ms)", impl_->rcvbuf / 1024, cfg.max_streams,
+                     hold_s * 1000);
   asio::post(impl_->strand, [self = impl_] {
     if (!self->stopped) self->receive();
   });
@@ -527,10 +569,23 @@ void UdpIngest::stop() {
     self->stopped = true;
     self->timer.cancel();
     boost::system::error_code ec;
-    self->sock.close(ec);
+    {
+      std::lock_guard<std::mutex> l(self->fd_mu);
+      (void)self->kernel_drops_locked();
+      self->fd = -1;
+      self->sock.close(ec);
+    }
   });
 }
 
 UdpIngestStats UdpIngest::stats() const { return impl_->engine.stats(); }
+
+std::size_t UdpIngest::receive_buffer_wanted() const { return impl_->rcvbuf_wanted; }
+std::size_t UdpIngest::receive_buffer_bytes() const { return impl_->rcvbuf; }
+
+std::uint64_t UdpIngest::kernel_drops() const {
+  std::lock_guard<std::mutex> l(impl_->fd_mu);
+  return impl_->kernel_drops_locked();
+}
 
 }  // namespace behave::net

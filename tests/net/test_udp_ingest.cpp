@@ -5,6 +5,8 @@
 
 #include <arpa/inet.h>
 #include <gtest/gtest.h>
+
+#include <fstream>
 #include <netinet/in.h>
 #include <sys/socket.h>
 #include <unistd.h>
@@ -457,6 +459,66 @@ TEST(UdpIngestSocket, StopEndsOpenStreamsWithShutdown) {
   h.ingest->stop();
   ASSERT_TRUE(h.rec.wait_events(2));
   EXPECT_EQ(h.rec.evs()[1].reason, "shutdown");
+}
+
+// The receive buffer holds udp_in.jitter_ms (at least 100 ms) of every stream's 20 ms datagrams:
+// 150 streams' 100 ms sent while nothing reads all arrive; with the buffer sized for one stream
+// the kernel drops most of the same burst, and kernel_drops() counts every one.
+std::size_t burst_drops_and_ok(std::size_t max_streams, std::uint64_t& drops, std::size_t& wanted, std::size_t& got) {
+  UdpIngestConfig cfg;
+  cfg.bind = "127.0.0.1:0";
+  cfg.max_streams = max_streams;
+  cfg.jitter_ms = 40;
+  boost::asio::io_context io;  // not run during the burst: nobody reads the socket
+  Recorder rec;
+  UdpIngest in(io, cfg, rec.callbacks());
+  wanted = in.receive_buffer_wanted();
+  got = in.receive_buffer_bytes();
+  const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+  sockaddr_in to{};
+  to.sin_family = AF_INET;
+  to.sin_port = htons(in.port());
+  to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  constexpr std::uint32_t kStreams = 150, kPerStream = 5;  // 5 x 20 ms = 100 ms each
+  for (std::uint32_t k = 0; k < kPerStream; ++k)
+    for (std::uint32_t id = 1; id <= kStreams; ++id) {
+      const auto d = s16_packet(id, k, std::uint64_t(k) * 320, 0, 320);
+      EXPECT_EQ(::sendto(fd, d.data(), d.size(), 0, reinterpret_cast<const sockaddr*>(&to), sizeof to),
+                static_cast<ssize_t>(d.size()));
+    }
+  ::close(fd);
+  drops = in.kernel_drops();
+  const auto until = Clock::now() + 3s;
+  std::uint64_t counted = 0;
+  while (Clock::now() < until && counted + drops < kStreams * kPerStream) {
+    io.run_for(20ms);
+    counted = 0;
+    for (auto c : in.stats().packets) counted += c;
+  }
+  in.stop();
+  io.run_for(50ms);
+  EXPECT_EQ(counted + drops, kStreams * kPerStream) << "every datagram is either read or counted dropped";
+  return static_cast<std::size_t>(counted);
+}
+
+TEST(UdpIngestSocket, TheReceiveBufferHoldsTheJitterOfEveryStream) {
+  std::uint64_t drops = 0;
+  std::size_t wanted = 0, got = 0;
+  // 150 streams x 50 datagrams/s x 2 KiB x 100 ms.
+  const std::size_t ok = burst_drops_and_ok(150, drops, wanted, got);
+  EXPECT_EQ(wanted, 150u * 50u * 2048u / 10u);
+  long rmem_max = 0;
+  std::ifstream("/proc/sys/net/core/rmem_max") >> rmem_max;
+  if (::geteuid() != 0 && static_cast<std::size_t>(rmem_max) < wanted)
+    GTEST_SKIP() << "not root and net.core.rmem_max " << rmem_max << " < " << wanted << ": the buffer cannot be had here";
+  EXPECT_GE(got + 4096, wanted);
+  EXPECT_EQ(drops, 0u);
+  EXPECT_EQ(ok, 750u);
+  // Sized for one stream (the kernel's default 208 KiB): the same burst overflows it.
+  const std::size_t ok1 = burst_drops_and_ok(1, drops, wanted, got);
+  EXPECT_EQ(wanted, 212992u);
+  EXPECT_GT(drops, 0u);
+  EXPECT_LT(ok1, 750u);
 }
 
 TEST(UdpIngestSocket, ThousandRandomDatagramsNeverCrash) {

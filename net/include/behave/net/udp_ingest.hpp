@@ -158,6 +158,14 @@ class UdpIngest {
   UdpIngest& operator=(const UdpIngest&) = delete;
 
   std::uint16_t port() const;  // the bound port
+  // The socket's receive buffer: what it should hold (udp_in.max_streams streams of 50 datagrams/s
+  // for max(udp_in.jitter_ms, 100 ms), at the kernel's 2 KiB accounting per datagram), and what
+  // the kernel gave (SO_RCVBUFFORCE when the process may, else SO_RCVBUF up to
+  // net.core.rmem_max; logged at start, with a warning when short).
+  std::size_t receive_buffer_wanted() const;
+  std::size_t receive_buffer_bytes() const;
+  // Datagrams the kernel dropped because the buffer was full (SO_MEMINFO), since the bind.
+  std::uint64_t kernel_drops() const;
   // Ends open streams ("shutdown") and closes the socket, on the strand. Idempotent.
   void stop();
   UdpIngestStats stats() const;
