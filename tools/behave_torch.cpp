@@ -13,10 +13,8 @@
 #include "train_cmd.hpp"
 
 int main(int argc, char** argv) {
-  CLI::App app{"behave: speech-driven facial behaviour (AUs, head rotation, gaze) for virtual agents"};
-  app.require_subcommand(1);
-  app.set_version_flag("-V,--version", behave::tools::version_string());
-  app.footer("Run `behave COMMAND --help` for the options of a command.");
+  CLI::App app{behave::tools::kToolDescription};
+  behave::tools::setup_app(app);
   int exit_code = 0;
   behave::tools::add_features_command(app, exit_code);
   behave::tools::add_train_command(app, exit_code);
@@ -24,20 +22,5 @@ int main(int argc, char** argv) {
   behave::tools::add_rules_command(app, exit_code);
   behave::tools::add_evaluate_command(app, exit_code);
   behave::tools::add_model_command(app, exit_code);
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::CallForHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::CallForAllHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::CallForVersion& e) {
-    return app.exit(e);
-  } catch (const CLI::ParseError& e) {
-    app.exit(e);
-    return 2;
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "behave: %s\n", e.what());
-    return 1;
-  }
-  return exit_code;
+  return behave::tools::run(app, argc, argv, exit_code);
 }

@@ -4,6 +4,8 @@
 // corpus-scale run of `behave features` does not pay LibTorch's start-up (0.5 s, 160 MB) per file.
 #pragma once
 
+#include <CLI/CLI.hpp>
+
 #include <string>
 
 namespace behave::tools {
@@ -23,6 +25,14 @@ inline constexpr const char* kModelDescription = "Inspect model bundles";
 
 // The commands behave-torch runs (LibTorch: the networks, training, FGD).
 inline constexpr const char* kTorchCommands[] = {"train", "generate", "evaluate", "model"};
+
+inline constexpr const char* kToolDescription =
+    "behave: speech-driven facial behaviour (AUs, head rotation, gaze) for virtual agents";
+// One subcommand required, --version, the footer: both halves' top level.
+void setup_app(CLI::App& app);
+// Parses and runs: CLI11's help and version (0), usage errors (2), a command's failure (1), else
+// `exit_code` as the command set it.
+int run(CLI::App& app, int argc, char** argv, const int& exit_code);
 
 // "behave 0.1.0 (git …), feature extractor … (FFT: …)": both halves print the same.
 std::string version_string();
