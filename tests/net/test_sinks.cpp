@@ -338,7 +338,12 @@ TEST(GretaZmq, HeaderIsByteExactRepeatsEverySecondAndIdleSendsNeutralAt30Fps) {
       EXPECT_EQ(f, data_frame(data[i - 1].text) + 1);
     }
   }
-  const double fps = (data.size() - 1) * 1000.0 / ms_between(data.front().at, data.back().at);
+  // The rate from the arrival times, after any backlog the test read at once (frames that waited
+  // in the subscriber's queue while this thread was still starting, as under a sanitizer).
+  std::size_t k0 = 0;
+  while (k0 + 1 < data.size() && ms_between(data[k0].at, data[k0 + 1].at) < 5) ++k0;
+  ASSERT_GE(data.size() - k0, 40u) << k0 << " of " << data.size() << " frames came in the first burst";
+  const double fps = static_cast<double>(data.size() - 1 - k0) * 1000.0 / ms_between(data[k0].at, data.back().at);
   EXPECT_NEAR(fps, 30, 3);
   EXPECT_GT(pub.counters().neutral, 0u);
   EXPECT_EQ(pub.counters().data, 0u);
