@@ -7,7 +7,21 @@
 #include <cerrno>
 #include <chrono>
 #include <algorithm>
+#include <cstdint>
 #include <cstring>
+
+// Sanitizer builds: their reports go to the original stderr directly, not into the pipe (a report
+// is written just before the process aborts, when the reader can no longer log it).
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#define BEHAVE_SANITIZED 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
+#define BEHAVE_SANITIZED 1
+#endif
+#endif
+#ifdef BEHAVE_SANITIZED
+#include <sanitizer/common_interface_defs.h>
+#endif
 
 namespace behave::daemon {
 
@@ -33,6 +47,9 @@ std::unique_ptr<StderrCapture> StderrCapture::open(Options o, std::string& error
     return nullptr;
   }
   ::close(p[1]);  // fd 2 is the only write end: putting fd 2 back ends the reader
+#ifdef BEHAVE_SANITIZED
+  __sanitizer_set_report_fd(reinterpret_cast<void*>(static_cast<std::intptr_t>(orig)));
+#endif
   std::setvbuf(stderr, nullptr, _IOLBF, 0);
   return std::unique_ptr<StderrCapture>(new StderrCapture(o, p[0], orig, f));
 }
