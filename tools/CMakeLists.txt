@@ -1,7 +1,7 @@
 # behave is two programs (tools/commands.hpp): `behave`, which links no LibTorch and runs the
 # commands that need no network (features, rules, --version, --help), and `behave-torch`, the whole
 # tool, which `behave` executes for train, generate, evaluate and model.
-add_library(behave_cli_light STATIC commands.cpp features_cmd.cpp rules_cmd.cpp)
+add_library(behave_cli_light STATIC commands.cpp batch.cpp features_cmd.cpp rules_cmd.cpp)
 target_include_directories(behave_cli_light PUBLIC .)
 target_link_libraries(behave_cli_light PUBLIC behave::features behave::rules behave::stream behave::formats behave::common behave_version CLI11::CLI11)
 

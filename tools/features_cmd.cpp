@@ -14,14 +14,16 @@
 #include "behave/features/audio.hpp"
 #include "behave/features/extractor.hpp"
 #include "behave/features/csv.hpp"
+#include "batch.hpp"
 
 namespace behave::tools {
 
 namespace {
 
 struct FeaturesArgs {
-  std::string input;
+  std::vector<std::string> inputs;
   std::string output;
+  BatchOptions batch{"features"};
   bool lld = false;
   bool summary = false;
   bool quiet = false;
@@ -34,8 +36,9 @@ double median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
-void print_summary(std::FILE* out, const FeaturesArgs& a, const features::AudioInfo& info,
-                   const features::Features& f, const features::Extractor& ex, double seconds) {
+void print_summary(std::FILE* out, const FeaturesArgs& a, const std::string& input, const std::string& output,
+                   const features::AudioInfo& info, const features::Features& f, const features::Extractor& ex,
+                   double seconds) {
   std::vector<double> voiced_st;
   for (const auto& r : f.lld)
     if (r.v[1] > 0.0f) voiced_st.push_back(r.v[1]);
@@ -45,12 +48,12 @@ void print_summary(std::FILE* out, const FeaturesArgs& a, const features::AudioI
     loud_sum += r.v[0];
     loud_max = std::max(loud_max, double(r.v[0]));
   }
-  std::fprintf(out, "behave features: %s\n", a.input.c_str());
+  std::fprintf(out, "behave features: %s\n", input.c_str());
   std::fprintf(out, "  input       %s, %d Hz, %d channel%s, %.2f s%s\n", info.format.c_str(), info.sample_rate,
                info.channels, info.channels == 1 ? "" : "s", info.duration_s(),
                info.sample_rate != features::kSampleRateHz || info.channels != 1
                    ? " (downmixed/resampled to 16 kHz mono)" : "");
-  const std::string dest = a.output.empty() ? "stdout" : a.output;
+  const std::string dest = output.empty() ? "stdout" : output;
   if (a.lld)
     std::fprintf(out, "  output      %zu rows at 100 Hz x %d descriptors -> %s\n", f.lld.size(), features::kNumLld,
                  dest.c_str());
@@ -69,27 +72,29 @@ void print_summary(std::FILE* out, const FeaturesArgs& a, const features::AudioI
                seconds > 0 ? info.duration_s() / seconds : 0.0);
 }
 
-int run_features(const FeaturesArgs& a) {
+// One file; `batch`: one of several (no summary, no progress of its own). `audio_s`: its duration.
+int run_features(const FeaturesArgs& a, const std::string& input, const std::string& output, bool batch, double& audio_s) {
   features::AudioInfo info;
   std::vector<float> audio;
   try {
-    audio = features::load_audio(a.input, &info);
+    audio = features::load_audio(input, &info);
   } catch (const features::AudioError& e) {
     std::fprintf(stderr, "behave features: %s\n", e.what());
     return 1;
   }
   if (audio.size() < 960 + 2 * 160) {
     std::fprintf(stderr, "behave features: %s: too short: %.3f s of audio; at least 0.08 s is needed for one frame\n",
-                 a.input.c_str(), info.duration_s());
+                 input.c_str(), info.duration_s());
     return 1;
   }
+  audio_s = info.duration_s();
 
   features::ExtractorOptions opt;
-  opt.keep_lld = a.lld || a.summary || !a.output.empty();
+  opt.keep_lld = a.lld || (!batch && (a.summary || !output.empty()));  // the summary reads the LLDs
   opt.viterbi_buffer_frames = a.viterbi_buffer;
   features::Extractor ex(opt);
   features::Features f;
-  const bool progress = !a.quiet && isatty(STDERR_FILENO) && info.duration_s() > 120.0;
+  const bool progress = !batch && !a.quiet && isatty(STDERR_FILENO) && info.duration_s() > 120.0;
   const auto t0 = std::chrono::steady_clock::now();
   constexpr std::size_t kChunk = 16000 * 10;
   for (std::size_t pos = 0; pos < audio.size(); pos += kChunk) {
@@ -106,10 +111,10 @@ int run_features(const FeaturesArgs& a) {
 
   std::FILE* out = stdout;
   std::unique_ptr<std::FILE, int (*)(std::FILE*)> file(nullptr, &std::fclose);
-  if (!a.output.empty()) {
-    file.reset(std::fopen(a.output.c_str(), "w"));
+  if (!output.empty()) {
+    file.reset(std::fopen(output.c_str(), "w"));
     if (!file) {
-      std::fprintf(stderr, "behave features: %s: cannot write: %s\n", a.output.c_str(), std::strerror(errno));
+      std::fprintf(stderr, "behave features: %s: cannot write: %s\n", output.c_str(), std::strerror(errno));
       return 1;
     }
     out = file.get();
@@ -119,17 +124,34 @@ int run_features(const FeaturesArgs& a) {
   else
     features::write_frames_csv(out, f.frames);
   if (std::fflush(out) != 0 || std::ferror(out)) {
-    std::fprintf(stderr, "behave features: %s: write failed: %s\n", a.output.empty() ? "stdout" : a.output.c_str(),
+    std::fprintf(stderr, "behave features: %s: write failed: %s\n", output.empty() ? "stdout" : output.c_str(),
                  std::strerror(errno));
     return 1;
   }
   if (file && std::fclose(file.release()) != 0) {
-    std::fprintf(stderr, "behave features: %s: write failed: %s\n", a.output.c_str(), std::strerror(errno));
+    std::fprintf(stderr, "behave features: %s: write failed: %s\n", output.c_str(), std::strerror(errno));
     return 1;
   }
-  if (!a.quiet && (a.summary || !a.output.empty()))
-    print_summary(a.output.empty() ? stderr : stdout, a, info, f, ex, secs);
+  if (!batch && !a.quiet && (a.summary || !output.empty()))
+    print_summary(output.empty() ? stderr : stdout, a, input, output, info, f, ex, secs);
   return 0;
+}
+
+int run_features_all(const FeaturesArgs& a) {
+  std::vector<std::string> files;
+  std::vector<BatchItem> items;
+  std::string err = expand_audio_inputs(a.inputs, files);
+  if (err.empty()) err = plan_outputs(a.inputs, files, a.output, a.lld ? ".lld.csv" : ".features.csv", items);
+  if (!err.empty()) {
+    std::fprintf(stderr, "behave features: %s\n", err.c_str());
+    return 1;
+  }
+  const bool batch = items.size() > 1;
+  BatchOptions o = a.batch;
+  o.quiet = a.quiet;
+  return run_batch(items, o, [&](const BatchItem& it, std::size_t, double& audio_s) {
+    return run_features(a, it.input, it.output, batch, audio_s) == 0;
+  });
 }
 
 }  // namespace
@@ -141,8 +163,13 @@ void add_features_command(CLI::App& app, int& exit_code) {
       "Compute the speech features of an audio file as CSV: by default the 27-feature vector the model reads, at "
       "30 fps (9 eGeMAPSv02 descriptors, their causal deltas and delta-deltas); with --lld the 9 descriptors at "
       "100 Hz under openSMILE's column names.");
-  cmd->add_option("IN", args->input, "Audio file (WAV, FLAC, Ogg, ...; any rate and channel count)")->required();
-  cmd->add_option("-o,--output", args->output, "Write the CSV here (default: standard output)");
+  cmd->add_option("IN", args->inputs,
+                  "Audio files (WAV, FLAC, Ogg, ...; any rate and channel count) or directories of them")
+      ->required();
+  cmd->add_option("-o,--output", args->output,
+                  "Write the CSV here (default: standard output); with several inputs or a directory, the output "
+                  "directory: NAME.features.csv (NAME.lld.csv with --lld) for each NAME.wav");
+  add_batch_options(cmd, args->batch);
   cmd->add_flag("--lld", args->lld, "Write the 100 Hz descriptor table instead of the 30 fps feature table");
   cmd->add_flag("--summary", args->summary, "Print a summary on standard error (printed on standard output when -o is given)");
   cmd->add_flag("-q,--quiet", args->quiet, "No summary, no progress");
@@ -152,9 +179,9 @@ void add_features_command(CLI::App& app, int& exit_code) {
       ->default_val(40);
   cmd->footer(
       "Example:\n  behave features speech.wav -o speech.features.csv\n  behave features speech.wav --lld -o "
-      "speech.lld.csv\n\nExit status: 0 on success, 1 when the input cannot be used (the message names the file and "
-      "the problem), 2 on a usage error.");
-  cmd->callback([args, &exit_code] { exit_code = run_features(*args); });
+      "speech.lld.csv\n  behave features corpus/wav -o corpus/features --threads 2 --keep-going\n\nExit status: 0 on "
+      "success, 1 when an input cannot be used (the message names the file and the problem), 2 on a usage error.");
+  cmd->callback([args, &exit_code] { exit_code = run_features_all(*args); });
 }
 
 }  // namespace behave::tools

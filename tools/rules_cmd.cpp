@@ -1,5 +1,6 @@
 #include "rules_cmd.hpp"
 
+#include <algorithm>
 #include <cstdio>
 #include <fstream>
 #include <memory>
@@ -10,32 +11,39 @@
 #include "behave/core/stream.hpp"
 #include "behave/features/audio.hpp"
 #include "behave/features/extractor.hpp"
+#include "batch.hpp"
 
 namespace behave::tools {
 
 namespace {
 
 struct RulesArgs {
-  std::string input, output, format = "openface", smoothing = "none";
+  std::vector<std::string> inputs;
+  std::string output, format = "openface", smoothing = "none";
   std::uint64_t seed = 1;
+  bool seed_per_file = false;
   bool quiet = false;
+  BatchOptions batch{"rules"};
 };
 
-int run_rules(const RulesArgs& a) {
+// One file: `input` to `output` with `seed`; `batch`: one of several (no line of its own).
+int run_rules(const RulesArgs& a, const std::string& input, const std::string& output, std::uint64_t seed, bool batch,
+              double& audio_s) {
   features::AudioInfo info;
   std::vector<float> audio;
   try {
-    audio = features::load_audio(a.input, &info);
+    audio = features::load_audio(input, &info);
   } catch (const features::AudioError& e) {
     std::fprintf(stderr, "behave rules: %s\n", e.what());
     return 1;
   }
   if (audio.size() * static_cast<std::uint64_t>(core::kFps) / features::kSampleRateHz == 0) {
-    std::fprintf(stderr, "behave rules: %s: too short: %.3f s of audio gives no 30 fps frame\n", a.input.c_str(), info.duration_s());
+    std::fprintf(stderr, "behave rules: %s: too short: %.3f s of audio gives no 30 fps frame\n", input.c_str(), info.duration_s());
     return 1;
   }
+  audio_s = info.duration_s();
   core::RulesOptions o;
-  o.seed = a.seed;
+  o.seed = seed;
   // The stream library over the whole file, as the daemon runs the teacher; "causal" adds the
   // daemon's smoothers.
   core::StreamOptions so;
@@ -44,12 +52,12 @@ int run_rules(const RulesArgs& a) {
   try {
     frames = core::run_offline(core::RulesSource(o), so, audio, features::kSampleRateHz);
   } catch (const std::invalid_argument& e) {
-    std::fprintf(stderr, "behave rules: %s: %s\n", a.input.c_str(), e.what());
+    std::fprintf(stderr, "behave rules: %s: %s\n", input.c_str(), e.what());
     return 1;
   }
-  std::ofstream out(a.output, std::ios::binary);
+  std::ofstream out(output, std::ios::binary);
   if (!out) {
-    std::fprintf(stderr, "behave rules: %s: cannot write\n", a.output.c_str());
+    std::fprintf(stderr, "behave rules: %s: cannot write\n", output.c_str());
     return 1;
   }
   if (a.format == "greta") core::write_greta_csv(out, frames);
@@ -57,13 +65,31 @@ int run_rules(const RulesArgs& a) {
   else core::write_openface_csv(out, frames);
   out.close();
   if (!out) {
-    std::fprintf(stderr, "behave rules: %s: write failed\n", a.output.c_str());
+    std::fprintf(stderr, "behave rules: %s: write failed\n", output.c_str());
     return 1;
   }
-  if (!a.quiet)
-    std::printf("behave rules: %s (%.2f s) -> %s: %zu frames at 30 fps, seed %llu\n", a.input.c_str(), info.duration_s(),
-                a.output.c_str(), frames.size(), static_cast<unsigned long long>(a.seed));
+  if (!a.quiet && !batch)
+    std::printf("behave rules: %s (%.2f s) -> %s: %zu frames at 30 fps, seed %llu\n", input.c_str(), info.duration_s(),
+                output.c_str(), frames.size(), static_cast<unsigned long long>(seed));
   return 0;
+}
+
+int run_rules_all(const RulesArgs& a) {
+  std::vector<std::string> files;
+  std::vector<BatchItem> items;
+  const char* suffix = a.format == "greta" ? ".greta.csv" : a.format == "jsonl" ? ".jsonl" : ".csv";
+  std::string err = expand_audio_inputs(a.inputs, files);
+  if (err.empty()) err = plan_outputs(a.inputs, files, a.output, suffix, items);
+  if (!err.empty()) {
+    std::fprintf(stderr, "behave rules: %s\n", err.c_str());
+    return 1;
+  }
+  const bool batch = items.size() > 1;
+  BatchOptions o = a.batch;
+  o.quiet = a.quiet;
+  return run_batch(items, o, [&](const BatchItem& it, std::size_t i, double& audio_s) {
+    return run_rules(a, it.input, it.output, a.seed_per_file ? a.seed + i : a.seed, batch, audio_s) == 0;
+  });
 }
 
 }  // namespace
@@ -74,19 +100,24 @@ void add_rules_command(CLI::App& app, int& exit_code) {
       "rules",
       "Generate behaviour with the rule-based visual-prosody teacher: eyebrow raises on pitch accents, nods on stressed "
       "syllables, blinks at pauses, jaw and lips with loudness, gaze aversion at utterance starts; seeded.");
-  cmd->add_option("IN", a->input, "Speech audio file")->required();
-  cmd->add_option("-o,--output", a->output, "Output file")->required();
+  cmd->add_option("IN", a->inputs, "Speech audio files, or directories of them")->required();
+  cmd->add_option("-o,--output", a->output,
+                  "Output file; with several inputs or a directory, the output directory: NAME.csv (openface), "
+                  "NAME.greta.csv or NAME.jsonl for each NAME.wav")
+      ->required();
   cmd->add_option("--format", a->format, "openface (OpenFace 2.x CSV, 30 fps), greta (25 fps) or jsonl")
       ->check(CLI::IsMember({"greta", "openface", "jsonl"}))
       ->default_val("openface");
   cmd->add_option("--seed", a->seed, "Seed of every stochastic rule")->default_val(1);
+  cmd->add_flag("--seed-per-file", a->seed_per_file, "With several inputs, file k (from 0, in input order) gets seed + k");
   cmd->add_option("--smoothing", a->smoothing, "none (the teacher's own tracks) or causal (the daemon's smoothers, as behaved plays it)")
       ->check(CLI::IsMember({"none", "causal"}))
       ->default_val("none");
   cmd->add_flag("-q,--quiet", a->quiet, "No summary");
-  cmd->footer("Example:\n  behave rules speech.wav -o speech.csv --seed 3\n\n"
-              "Exit status: 0 on success, 1 when the audio cannot be used, 2 on a usage error.");
-  cmd->callback([a, &exit_code] { exit_code = run_rules(*a); });
+  add_batch_options(cmd, a->batch);
+  cmd->footer("Example:\n  behave rules speech.wav -o speech.csv --seed 3\n  behave rules corpus/wav -o corpus/teacher --seed-per-file\n\n"
+              "Exit status: 0 on success, 1 when an input cannot be used (the message names it), 2 on a usage error.");
+  cmd->callback([a, &exit_code] { exit_code = run_rules_all(*a); });
 }
 
 }  // namespace behave::tools

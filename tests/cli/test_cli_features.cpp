@@ -100,6 +100,72 @@ TEST_F(Cli, EveryCommandIsListedAndTheNetworkOnesRunInBehaveTorch) {
   EXPECT_EQ(v.out, vt.out);
 }
 
+// Many inputs: files and directories in, one output each in a directory, on --threads workers.
+// Each output is byte for byte what the one-file command writes; a bad file is named; the batch
+// stops after it, or with --keep-going does every other file; the exit status is 1 either way.
+TEST_F(Cli, ManyInputsGoToAnOutputDirectoryAndABadFileIsNamed) {
+  const std::string in = path("batch_in"), out = path("batch_out");
+  fs::create_directories(in);
+  for (const char* n : {"libri_0880", "libri_0890", "libri_0930"}) fs::copy_file(data_path(std::string(n) + ".wav"), in + "/" + n + ".wav");
+  write_bytes(in + "/notes.txt", "not audio: ignored, as it has no audio extension");
+  RunResult r = run_program("behave", {"features", in, "-o", out, "--threads", "2"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("3 of 3 files"), std::string::npos) << r.out;
+  for (const char* n : {"libri_0880", "libri_0890", "libri_0930"}) {
+    ASSERT_EQ(run_program("behave", {"features", in + "/" + n + ".wav", "-o", path("one.csv"), "-q"}).exit_code, 0);
+    EXPECT_EQ(read_file(out + "/" + n + ".features.csv"), read_file(path("one.csv"))) << n;
+  }
+  // A file and a directory together, LLDs: NAME.lld.csv.
+  r = run_program("behave", {"features", "--lld", in, data_path("libri_0870.wav"), "-o", path("batch_lld"), "-q"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(fs::exists(path("batch_lld/libri_0870.lld.csv")));
+  EXPECT_TRUE(fs::exists(path("batch_lld/libri_0930.lld.csv")));
+
+  // A truncated file first in name order: named; the batch stops, or goes on with --keep-going.
+  write_bytes(in + "/aaa_broken.wav", read_file(data_path("libri_0870.wav")).substr(0, 100));
+  fs::remove_all(out);
+  r = run_program("behave", {"features", in, "-o", out, "--threads", "1"});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("aaa_broken.wav: truncated file"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("stopped after"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(out + "/libri_0930.features.csv"));
+  r = run_program("behave", {"features", in, "-o", out, "--keep-going"});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("failed: " + in + "/aaa_broken.wav"), std::string::npos) << r.err;
+  EXPECT_NE(r.out.find("3 of 4 files"), std::string::npos) << r.out;
+  for (const char* n : {"libri_0880", "libri_0890", "libri_0930"}) EXPECT_TRUE(fs::exists(out + "/" + n + ".features.csv")) << n;
+
+  // Usage problems, named before anything runs.
+  r = run_program("behave", {"features", data_path("libri_0880.wav"), data_path("libri_0890.wav")});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("2 inputs need an output directory"), std::string::npos) << r.err;
+  write_bytes(path("a_file"), "x");
+  r = run_program("behave", {"features", in, "-o", path("a_file")});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("a_file: the directory " + in + " needs an output directory, and this is a file"), std::string::npos) << r.err;
+  fs::create_directories(path("other"));
+  fs::copy_file(data_path("libri_0880.wav"), path("other/libri_0880.wav"));
+  r = run_program("behave", {"features", in, path("other"), "-o", path("clash"), "--keep-going"});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("two inputs would write libri_0880.features.csv"), std::string::npos) << r.err;
+  fs::create_directories(path("empty_dir"));
+  r = run_program("behave", {"features", path("empty_dir"), "-o", path("clash")});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("empty_dir: the directory has no audio file"), std::string::npos) << r.err;
+
+  // behave rules the same way; --seed-per-file gives file k the seed + k of its one-file run.
+  fs::remove(in + "/aaa_broken.wav");
+  r = run_program("behave", {"rules", in, "-o", path("teacher"), "--seed", "5", "--seed-per-file"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  int k = 0;
+  for (const char* n : {"libri_0880", "libri_0890", "libri_0930"}) {
+    ASSERT_EQ(run_program("behave", {"rules", in + "/" + n + ".wav", "-o", path("one_r.csv"), "--seed", std::to_string(5 + k++), "-q"})
+                  .exit_code,
+              0);
+    EXPECT_EQ(read_file(path("teacher/") + n + ".csv"), read_file(path("one_r.csv"))) << n;
+  }
+}
+
 TEST_F(Cli, UsageErrorsExitWith2) {
   EXPECT_EQ(run_program("behave", {}).exit_code, 2);
   EXPECT_EQ(run_program("behave", {"nonsense"}).exit_code, 2);
@@ -149,7 +215,12 @@ TEST_F(Cli, ResampledStereoInputWorks) {
 }
 
 TEST_F(Cli, MissingFile) { expect_refused(path("does-not-exist.wav"), "no such file"); }
-TEST_F(Cli, Directory) { expect_refused(dir_, "is a directory"); }
+// A directory is an input of many files (ManyInputs… below): with -o naming a file it is refused.
+TEST_F(Cli, Directory) {
+  fs::create_directories(path("dir_in"));
+  fs::copy_file(data_path("libri_0880.wav"), path("dir_in/a.wav"), fs::copy_options::overwrite_existing);
+  expect_refused(path("dir_in"), "needs an output directory, and .csv names a file");
+}
 
 TEST_F(Cli, EmptyFile) {
   write_bytes(path("empty.wav"), "");
