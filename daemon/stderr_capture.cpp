@@ -103,13 +103,8 @@ void StderrCapture::run() {
     window_start = now;
   };
   const auto take = [&](std::string& l) {
-    ++lines_;
-    if (!log_ || in_window < static_cast<std::uint64_t>(o_.max_lines)) {
-      emit(l);
-    } else {
-      ++held;
-      ++suppressed_;
-    }
+    if (!log_ || in_window < static_cast<std::uint64_t>(o_.max_lines)) emit(l);
+    else ++held;
     ++in_window;
   };
   std::string pending;

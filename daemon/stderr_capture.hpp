@@ -38,9 +38,6 @@ class StderrCapture {
 
   // The original standard error, for the log's sink.
   FILE* original() const { return original_; }
-  // Lines read so far, and of those the ones not logged (rate limit).
-  std::uint64_t lines() const { return lines_.load(); }
-  std::uint64_t suppressed() const { return suppressed_.load(); }
 
  private:
   StderrCapture(Options o, int read_fd, int original_fd, FILE* original);
@@ -51,7 +48,6 @@ class StderrCapture {
   int read_fd_ = -1, original_fd_ = -1;
   FILE* original_ = nullptr;
   std::shared_ptr<spdlog::logger> log_;
-  std::atomic<std::uint64_t> lines_{0}, suppressed_{0};
   std::atomic<bool> closing_{false};
   std::thread th_;
 };

@@ -127,6 +127,20 @@ int run_batch(const std::vector<BatchItem>& items, const BatchOptions& o,
   return 1;
 }
 
+int run_inputs(const std::vector<std::string>& inputs, const std::string& output, const std::string& suffix, BatchOptions o,
+               const std::function<bool(const BatchItem&, std::size_t, bool, double&)>& one) {
+  std::vector<std::string> files;
+  std::vector<BatchItem> items;
+  std::string err = expand_audio_inputs(inputs, files);
+  if (err.empty()) err = plan_outputs(inputs, files, output, suffix, items);
+  if (!err.empty()) {
+    std::fprintf(stderr, "behave %s: %s\n", o.verb.c_str(), err.c_str());
+    return 1;
+  }
+  const bool batch = items.size() > 1;
+  return run_batch(items, o, [&](const BatchItem& it, std::size_t i, double& audio_s) { return one(it, i, batch, audio_s); });
+}
+
 void add_batch_options(CLI::App* cmd, BatchOptions& o) {
   o.threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   cmd->add_option("--threads", o.threads, "Files processed at once, with several inputs (default: the machine's cores)")

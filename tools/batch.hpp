@@ -41,6 +41,12 @@ std::string plan_outputs(const std::vector<std::string>& inputs, const std::vect
 int run_batch(const std::vector<BatchItem>& items, const BatchOptions& o,
               const std::function<bool(const BatchItem&, std::size_t, double&)>& one);
 
+// A command's whole run over its inputs: expand_audio_inputs, plan_outputs (errors printed as
+// "behave VERB: ..."), then run_batch with `one(item, index, batch, audio_seconds)`, batch being
+// true when there are several items (no per-file summary or progress).
+int run_inputs(const std::vector<std::string>& inputs, const std::string& output, const std::string& suffix, BatchOptions o,
+               const std::function<bool(const BatchItem&, std::size_t, bool, double&)>& one);
+
 // The batch options of a command: --threads (default: the machine's cores) and --keep-going.
 void add_batch_options(CLI::App* cmd, BatchOptions& o);
 

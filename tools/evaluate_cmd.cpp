@@ -25,7 +25,6 @@
 #include "behave/core/evaluation.hpp"
 #include "behave/core/fgd.hpp"
 #include "behave/core/manifest.hpp"
-#include "behave/core/metrics/diversity.hpp"
 #include "behave/core/metrics/statistics.hpp"
 #include "behave/features/audio.hpp"
 #include "behave/features/extractor.hpp"

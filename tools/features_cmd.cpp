@@ -138,20 +138,12 @@ int run_features(const FeaturesArgs& a, const std::string& input, const std::str
 }
 
 int run_features_all(const FeaturesArgs& a) {
-  std::vector<std::string> files;
-  std::vector<BatchItem> items;
-  std::string err = expand_audio_inputs(a.inputs, files);
-  if (err.empty()) err = plan_outputs(a.inputs, files, a.output, a.lld ? ".lld.csv" : ".features.csv", items);
-  if (!err.empty()) {
-    std::fprintf(stderr, "behave features: %s\n", err.c_str());
-    return 1;
-  }
-  const bool batch = items.size() > 1;
   BatchOptions o = a.batch;
   o.quiet = a.quiet;
-  return run_batch(items, o, [&](const BatchItem& it, std::size_t, double& audio_s) {
-    return run_features(a, it.input, it.output, batch, audio_s) == 0;
-  });
+  return run_inputs(a.inputs, a.output, a.lld ? ".lld.csv" : ".features.csv", o,
+                    [&](const BatchItem& it, std::size_t, bool batch, double& audio_s) {
+                      return run_features(a, it.input, it.output, batch, audio_s) == 0;
+                    });
 }
 
 }  // namespace

@@ -1,6 +1,5 @@
 #include "rules_cmd.hpp"
 
-#include <algorithm>
 #include <cstdio>
 #include <fstream>
 #include <memory>
@@ -75,19 +74,10 @@ int run_rules(const RulesArgs& a, const std::string& input, const std::string& o
 }
 
 int run_rules_all(const RulesArgs& a) {
-  std::vector<std::string> files;
-  std::vector<BatchItem> items;
-  const char* suffix = a.format == "greta" ? ".greta.csv" : a.format == "jsonl" ? ".jsonl" : ".csv";
-  std::string err = expand_audio_inputs(a.inputs, files);
-  if (err.empty()) err = plan_outputs(a.inputs, files, a.output, suffix, items);
-  if (!err.empty()) {
-    std::fprintf(stderr, "behave rules: %s\n", err.c_str());
-    return 1;
-  }
-  const bool batch = items.size() > 1;
   BatchOptions o = a.batch;
   o.quiet = a.quiet;
-  return run_batch(items, o, [&](const BatchItem& it, std::size_t i, double& audio_s) {
+  const char* suffix = a.format == "greta" ? ".greta.csv" : a.format == "jsonl" ? ".jsonl" : ".csv";
+  return run_inputs(a.inputs, a.output, suffix, o, [&](const BatchItem& it, std::size_t i, bool batch, double& audio_s) {
     return run_rules(a, it.input, it.output, a.seed_per_file ? a.seed + i : a.seed, batch, audio_s) == 0;
   });
 }

@@ -247,26 +247,29 @@ std::vector<std::size_t> derangement(std::size_t n, std::uint64_t seed) {
   return p;
 }
 
-std::size_t fgd_training_windows(const Inputs& inputs, const Options& options, std::string* source) {
+namespace {
+// The FGD encoder's training set (train_fgd_encoder, fgd_training_windows): the normalised windows,
+// hop 9, of --train-real when given, else of the real B half, and its FgdInfo.
+std::vector<FgdWindow> fgd_training_set(const Inputs& inputs, const Options& options, FgdInfo& info) {
   const Prepared in = prepare(inputs, options);
-  FgdInfo info;
   info.norm_min = in.norm_min;
   info.norm_max = in.norm_max;
-  if (source)
-    *source = inputs.train_real.empty() ? "the real B half of the test files (no --train-real given)"
-                                        : "the --train-real files " + inputs.train_real_source;
-  return detail::fgd_windows(inputs.train_real.empty() ? in.real_b : inputs.train_real, info, 9).size();
+  info.trained_on = inputs.train_real.empty() ? "the real B half of the test files (no --train-real given)"
+                                              : "the --train-real files " + inputs.train_real_source;
+  return detail::fgd_windows(inputs.train_real.empty() ? in.real_b : inputs.train_real, info, 9);
+}
+}  // namespace
+
+std::size_t fgd_training_windows(const Inputs& inputs, const Options& options, std::string* source) {
+  FgdInfo info;
+  const std::size_t n = fgd_training_set(inputs, options, info).size();
+  if (source) *source = info.trained_on;
+  return n;
 }
 
 FgdEncoder train_fgd_encoder(const Inputs& inputs, const Options& options, const Progress& progress) {
-  const Prepared in = prepare(inputs, options);
   FgdInfo info;
-  info.norm_min = in.norm_min;
-  info.norm_max = in.norm_max;
-  const std::vector<m::Sequence>& src = inputs.train_real.empty() ? in.real_b : inputs.train_real;
-  info.trained_on = inputs.train_real.empty() ? "the real B half of the test files (no --train-real given)"
-                                              : "the --train-real files " + inputs.train_real_source;
-  const auto w = detail::fgd_windows(src, info, 9);
+  const auto w = fgd_training_set(inputs, options, info);
   if (w.empty()) throw EvaluationError("FGD: no window of 120 valid frames in " + info.trained_on);
   FgdTrainOptions fo;
   fo.epochs = options.fgd_epochs;
