@@ -60,13 +60,13 @@
 
 #include "behave/features/extractor.hpp"
 #include "behave/core/rng.hpp"
+#include "rules_kit.hpp"
 
 namespace behave::core {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
-constexpr double kDeg = kPi / 180.0;
-constexpr double kInf = std::numeric_limits<double>::infinity();
+using namespace rules_kit;  // kPi, kDeg, kInf, Smooth2, Bump, … (rules_kit.hpp)
+
 
 // ---- Output channel indices (channels.hpp order) ----------------------------------------------
 constexpr int kGaze0 = 0, kGaze1 = 3, kGazeAngleX = 6, kGazeAngleY = 7;
@@ -329,108 +329,12 @@ constexpr double kRefixMutualXDeg = 1.8, kRefixMutualYDeg = 3.0, kRefixAvertDeg 
 constexpr double kSaccadeBaseS = 0.021, kSaccadePerDegS = 0.0022;
 constexpr double kFixDriftDeg = 0.3, kFixDriftT1S = 0.4, kFixDriftT2S = 0.05;
 constexpr double kGazeMaxRad = 0.6;  // |gaze angle| limit (~34°; BS p5–p95 within ±0.33 rad)
-// Vergence: each eye turns in by kHalfVergenceRad (eyes 64 mm apart fixating at ~0.8 m:
-// atan(0.032/0.8) = 0.04 rad), symmetrically about the mean direction, so the mean vector keeps
-// the gaze angles exactly.
-constexpr double kHalfVergenceRad = 0.04;
 
 // Independent streams per component, so that changing one rule leaves the others' draws alone.
 enum Stream : std::uint64_t {
   kStreamBrow = 1, kStreamHead, kStreamBlink, kStreamMouth, kStreamFace, kStreamSmile, kStreamGaze,
   kStreamBase = 100  // + index of the AU base process
 };
-
-double clampd(double x, double lo, double hi) { return std::min(std::max(x, lo), hi); }
-double one_pole(double dt, double tau) { return tau > 0 ? 1.0 - std::exp(-dt / tau) : 1.0; }
-
-// The cascade OU(T1) → one-pole low-pass(T2), exact AR(1) discretisation; the OU's innovation is
-// scaled so that the output has exactly the requested stationary std (discrete-time formula).
-class Smooth2 {
- public:
-  Smooth2() = default;
-  Smooth2(double mean, double out_std, double t1, double t2, double dt, Rng& rng) : mu_(mean) {
-    const double p1 = std::exp(-dt / t1);
-    p2_ = t2 > 0 ? std::exp(-dt / t2) : 0.0;
-    a1_ = 1.0 - p1;
-    a2_ = 1.0 - p2_;
-    // var(y) = a2² var(x) (1 + p1 p2) / ((1 − p1 p2)(1 − p2²)) for y_t = p2 y_{t−1} + a2 x_t.
-    const double gain = a2_ * a2_ * (1.0 + p1 * p2_) / ((1.0 - p1 * p2_) * (1.0 - p2_ * p2_));
-    const double x_std = out_std / std::sqrt(gain);
-    b1_ = x_std * std::sqrt(1.0 - p1 * p1);
-    x_ = mu_ + x_std * rng.normal();
-    y_ = x_;
-    // Warm up to the stationary state (deterministic: same draws every time).
-    const int warm = static_cast<int>(std::ceil(4.0 * (t1 + t2) / dt)) + 2;
-    for (int i = 0; i < warm; ++i) step(rng);
-  }
-  double step(Rng& rng) {
-    x_ += a1_ * (mu_ - x_) + b1_ * rng.normal();
-    y_ = p2_ * y_ + a2_ * x_;
-    return y_;
-  }
-
- private:
-  double mu_ = 0, p2_ = 0, a1_ = 0, a2_ = 1, b1_ = 0, x_ = 0, y_ = 0;
-};
-
-// Standard normal pdf and cdf.
-double npdf(double z) { return std::exp(-0.5 * z * z) / std::sqrt(2.0 * kPi); }
-double ncdf(double z) { return 0.5 * std::erfc(-z / std::sqrt(2.0)); }
-
-// Latent N(mu, sigma²) whose rectification max(0, X) has the given mean and std.
-struct Latent {
-  double mu, sigma, p_pos;
-};
-Latent solve_rectified(double mean, double sd) {
-  // With a = mu/sigma: E[Y]/sigma = a Φ(a) + φ(a), E[Y²]/sigma² = (a² + 1) Φ(a) + a φ(a);
-  // std/mean decreases monotonically in a. Bisection on a.
-  auto ratio = [](double a) {
-    const double g1 = a * ncdf(a) + npdf(a);
-    const double g2 = (a * a + 1.0) * ncdf(a) + a * npdf(a);
-    return std::sqrt(std::max(g2 - g1 * g1, 0.0)) / g1;
-  };
-  const double target = sd / mean;
-  double lo = -4.0, hi = 6.0;
-  for (int i = 0; i < 200; ++i) {
-    const double mid = 0.5 * (lo + hi);
-    if (ratio(mid) > target) lo = mid; else hi = mid;
-  }
-  const double a = 0.5 * (lo + hi);
-  const double sigma = mean / (a * ncdf(a) + npdf(a));
-  return {a * sigma, sigma, ncdf(a)};
-}
-
-// A raised-cosine rise / hold / raised-cosine fall envelope starting at t0.
-struct Bump {
-  double t0 = 0, rise = 0.1, hold = 0, fall = 0.1, amp = 0;
-  int target = 0;  // meaning depends on the list that holds it
-  double end() const { return t0 + rise + hold + fall; }
-  double at(double t) const {
-    const double u = t - t0;
-    if (u <= 0) return 0.0;
-    if (u < rise) return amp * 0.5 * (1.0 - std::cos(kPi * u / rise));
-    if (u < rise + hold) return amp;
-    const double v = u - rise - hold;
-    if (v < fall) return amp * 0.5 * (1.0 + std::cos(kPi * v / fall));
-    return 0.0;
-  }
-};
-
-double bump_sum(const std::vector<Bump>& bumps, double t, int target) {
-  double s = 0.0;
-  for (const auto& b : bumps)
-    if (b.target == target) s += b.at(t);
-  return s;
-}
-void prune(std::vector<Bump>& bumps, double t) {
-  bumps.erase(std::remove_if(bumps.begin(), bumps.end(), [t](const Bump& b) { return b.end() < t; }),
-              bumps.end());
-}
-
-double minimum_jerk(double s) {
-  s = clampd(s, 0.0, 1.0);
-  return s * s * s * (10.0 + s * (-15.0 + 6.0 * s));
-}
 
 }  // namespace
 
@@ -939,37 +843,7 @@ RulesOutput RulesStreamer::Impl::produce(std::int64_t c) {
   out[kRy] = static_cast<float>(clampd(ry, -kPi, kPi));
   out[kRz] = static_cast<float>(clampd(rz, -kPi, kPi));
 
-  // Gaze vectors: mean direction m ∝ (tan gx, tan gy, −1); each eye rotated in by the half
-  // vergence about the vertical through m (h ⟂ m in the x–z plane), so e0 + e1 ∥ m.
-  double mx = std::tan(gx), my = std::tan(gy), mz = -1.0;
-  const double mn = std::sqrt(mx * mx + my * my + mz * mz);
-  mx /= mn;
-  my /= mn;
-  mz /= mn;
-  double hx = -mz, hz = mx;
-  const double hn = std::hypot(hx, hz);
-  hx /= hn;
-  hz /= hn;
-  const double dv = std::tan(kHalfVergenceRad);
-  double e[2][3];
-  for (int eye = 0; eye < 2; ++eye) {
-    const double sgn = eye == 0 ? 1.0 : -1.0;  // eye 0 = face's right eye, image left: turns to +x
-    double ex = mx + sgn * dv * hx, ey = my, ez = mz + sgn * dv * hz;
-    const double en = std::sqrt(ex * ex + ey * ey + ez * ez);
-    e[eye][0] = ex / en;
-    e[eye][1] = ey / en;
-    e[eye][2] = ez / en;
-  }
-  for (int k = 0; k < 3; ++k) {
-    out[static_cast<std::size_t>(kGaze0 + k)] = static_cast<float>(e[0][k]);
-    out[static_cast<std::size_t>(kGaze1 + k)] = static_cast<float>(e[1][k]);
-  }
-  // Angles as OpenFace computes them from the mean of the two (output) vectors.
-  const double sx = double(out[kGaze0]) + double(out[kGaze1]);
-  const double sy = double(out[kGaze0 + 1]) + double(out[kGaze1 + 1]);
-  const double sz = double(out[kGaze0 + 2]) + double(out[kGaze1 + 2]);
-  out[kGazeAngleX] = static_cast<float>(std::atan2(sx, -sz));
-  out[kGazeAngleY] = static_cast<float>(std::atan2(sy, -sz));
+  set_gaze(out, gx, gy);
   return out;
 }
 
