@@ -5,12 +5,13 @@
 #   formats    OpenFace, Greta and JSON-lines: read and write
 #   stream     one stream's chain: samples → features → windows → behaviour source → stitcher →
 #              causal smoothing and blink → frames; post-processing
-#   rules      the rule-based visual-prosody teacher (a behaviour source)
+#   rules      the rule-based visual-prosody teacher (a behaviour source) and the listener's rules
+#   conversation  partner streams, modes (speaking, listening, idle), expressivity (style)
 #   infer      networks, bundles, the fast inference path (a behaviour source; LibTorch inside)
 #   train      corpus reader, trainer, GAN step
 #   eval       evaluation metrics, FGD, the evaluation protocol
 #
 # behaved links common … infer; only `behave` links train and eval.
-foreach(lib IN ITEMS common behaviour formats stream rules infer train eval)
+foreach(lib IN ITEMS common behaviour formats stream rules conversation infer train eval)
   add_subdirectory(${lib})
 endforeach()

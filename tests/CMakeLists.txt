@@ -53,6 +53,12 @@ behave_test(test_stream
   LIBS behave::stream behave::rules
   LABELS "unit")
 
+# Partner streams, modes, listening and idle behaviour, expressivity (core/conversation, no LibTorch).
+behave_test(test_conversation
+  SOURCES unit/test_conversation.cpp
+  LIBS behave::conversation behave::rules behave::stream nlohmann_json::nlohmann_json
+  LABELS "unit")
+
 # Every configuration key has an effect: a registry {key -> check} run against the modules that
 # consume the keys (the stream library, the bundle, the network modules); the daemon-only keys are
 # checked by test_config_effects_e2e. Fails when a key of daemon_schema() has no entry.

@@ -195,6 +195,8 @@ std::string hello_json(const HelloInfo& h) {
   s += std::string(",\"active\":") + (h.active ? "true" : "false");
   s += ",\"source\":" + json_escape(h.source);
   s += ",\"sample_rate\":" + uint_str(h.sample_rate);
+  if (!h.role.empty()) s += ",\"role\":" + json_escape(h.role);
+  if (!h.partner.empty()) s += ",\"partner\":" + json_escape(h.partner);
   s += "},\"channels\":{\"au\":";
   append_name_array(s, kAu, kNumAu);
   s += ",\"head\":";
@@ -204,7 +206,9 @@ std::string hello_json(const HelloInfo& h) {
   s += ",\"gaze_angle\":";
   append_name_array(s, kAngle, 2);
   s += "},\"units\":{\"t\":\"s\",\"au\":\"0-5\",\"head\":\"rad\",\"gaze\":\"unit\",\"gaze_angle\":"
-       "\"rad\"},\"coords\":\"openface-camera\",\"frame_time\":\"centre\"}";
+       "\"rad\"},\"coords\":\"openface-camera\",\"frame_time\":\"centre\"";
+  if (!h.extra.empty()) s += "," + h.extra;
+  s += '}';
   return s;
 }
 
@@ -221,6 +225,16 @@ std::string frame_json(const BehaviourFrame& f, double fps) {
   append_json_array(s, c, kGaze0, 6, 4);
   s += ",\"gaze_angle\":";
   append_json_array(s, c, kAngle, 2, 4);
+  s += '}';
+  return s;
+}
+
+std::string frame_json(const BehaviourFrame& f, const FrameMeta& meta, double fps) {
+  std::string s = frame_json(f, fps);
+  if (meta.mode.empty() && meta.extra.empty()) return s;
+  s.pop_back();
+  if (!meta.mode.empty()) s += ",\"mode\":" + json_escape(meta.mode);
+  if (!meta.extra.empty()) s += "," + meta.extra;
   s += '}';
   return s;
 }

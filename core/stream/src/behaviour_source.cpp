@@ -191,6 +191,27 @@ class Stitcher final : public SourceStream {
 
 }  // namespace
 
+namespace {
+class NeutralStream final : public SourceStream {
+ public:
+  void push(const FeatureVec&) override { ++pushed_; }
+  void finish() override { finished_ = true; }
+  std::size_t pull(std::vector<BehaviourVec>& out) override {
+    const std::size_t n = pushed_ - pulled_;
+    out.insert(out.end(), n, neutral_values());
+    pulled_ = pushed_;
+    return n;
+  }
+  bool done() const override { return finished_ && pulled_ == pushed_; }
+
+ private:
+  std::uint64_t pushed_ = 0, pulled_ = 0;
+  bool finished_ = false;
+};
+}  // namespace
+
+std::unique_ptr<SourceStream> FeaturesOnlySource::open() const { return std::make_unique<NeutralStream>(); }
+
 WindowedSource::WindowedSource(int window_frames, const WindowOptions& options, const Normaliser& normaliser)
     : window_frames_(window_frames), options_(options), normaliser_(normaliser) {
   check_window_options(options_, window_frames_);

@@ -64,6 +64,7 @@ Stream::Stream(const BehaviourSource& source, const StreamOptions& options, std:
     resampler_ = std::make_unique<features::Resampler>(static_cast<int>(rate));
   extractor_ = std::make_unique<features::Extractor>();
   source_ = src_.open();
+  tap_ = options.tap_features;
   if (options.causal_post) smoother_ = std::make_unique<CausalSmoother>(effective_smoothing(src_, options));
 }
 
@@ -95,6 +96,7 @@ void Stream::drain_features() {
   for (const auto& f : frames) {
     if (features_in_ >= feature_limit_) break;  // the frames of the end padding
     source_->push(f.v);
+    if (tap_) tapped_.push_back(f.v);
     ++features_in_;
   }
   drain_source();
@@ -161,6 +163,13 @@ std::size_t Stream::pull(std::vector<BehaviourFrame>& out) {
   const std::size_t n = ready_.size();
   out.insert(out.end(), ready_.begin(), ready_.end());
   ready_.clear();
+  return n;
+}
+
+std::size_t Stream::pull_features(std::vector<FeatureVec>& out) {
+  const std::size_t n = tapped_.size();
+  out.insert(out.end(), tapped_.begin(), tapped_.end());
+  tapped_.clear();
   return n;
 }
 

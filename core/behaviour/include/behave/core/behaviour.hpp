@@ -40,4 +40,12 @@ struct BehaviourFrame {
 // The neutral frame of protocols.md §1.1: AUs 0, head 0, both gaze vectors (0,0,−1), angles 0.
 BehaviourVec neutral_values();
 
+// What an agent stream's frame shows (conversation.md "Roles and modes"): the agent speaks (the
+// behaviour source, as without a partner), listens (silent while its partner speaks) or idles
+// (both silent). Announced in every frame of a stream with the conversation layer.
+enum class Mode : std::uint8_t { speaking, listening, idle };
+inline const char* mode_name(Mode m) {
+  return m == Mode::speaking ? "speaking" : m == Mode::listening ? "listening" : "idle";
+}
+
 }  // namespace behave::core

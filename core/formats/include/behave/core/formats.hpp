@@ -52,6 +52,12 @@ struct HelloInfo {
   bool active = true;
   std::string source = "mic";   // mic / ws / udp / file …
   std::uint32_t sample_rate = 16000;
+  // Conversation streams (conversation.hpp): the stream's role ("agent", "partner") and the id of
+  // its partner, in "stream"; printed only when set.
+  std::string role, partner;
+  // Members appended to the hello object as they are (`"key":value,…`, valid JSON), e.g. the
+  // conversation's "style"; empty: none.
+  std::string extra;
 };
 
 struct EndInfo {
@@ -66,6 +72,14 @@ std::string hello_json(const HelloInfo& h);
 // `t` = (seq + 0.5)/fps rounded to 6 decimals; AUs 3 decimals, head/gaze/gaze_angle 4.
 std::string frame_json(const BehaviourFrame& f, double fps = 30);
 std::string end_json(const EndInfo& e);
+
+// What a frame of a conversation stream adds: its mode, and members appended as they are
+// (`"key":value,…`, valid JSON: the style in effect when it changed). Both empty: frame_json(f).
+struct FrameMeta {
+  std::string mode;
+  std::string extra;
+};
+std::string frame_json(const BehaviourFrame& f, const FrameMeta& meta, double fps = 30);
 
 // JSON lines of `behave generate`: hello, one frame line per element, end; each ends with '\n'.
 // The hello uses `hello` (fps forced to 30); the end gets frames = frames.size().

@@ -119,6 +119,17 @@ std::size_t run_due_windows(S& s, const BehaviourSource& source, int batch) {
   return run_due_windows(s, source, batch, [](std::size_t) {});
 }
 
+// A source that computes no behaviour: every frame is the neutral frame, at once. What a stream
+// runs whose speech is only listened to (a conversation's partner, conversation.hpp): its
+// features, and no face of its own.
+class FeaturesOnlySource final : public BehaviourSource {
+ public:
+  std::string name() const override { return "features-only"; }
+  std::unique_ptr<SourceStream> open() const override;
+  int lookahead_frames() const override { return 0; }
+  bool needs_blink_rule() const override { return false; }
+};
+
 // How overlapping windows are combined (model.md §10).
 struct WindowOptions {
   int hop_frames = 9;        // 9 = 300 ms

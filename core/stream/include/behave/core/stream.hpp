@@ -39,6 +39,9 @@ struct StreamOptions {
   // sequence afterwards, e.g. with the paper's Savitzky–Golay filters).
   bool causal_post = true;
   CausalSmoothing smoothing = CausalSmoothing::defaults();
+  // Keep every feature frame given to the source for pull_features() (the conversation layer
+  // reads the stream's voice from them).
+  bool tap_features = false;
 };
 
 // Lowest and highest input rate a stream accepts, Hz.
@@ -81,6 +84,11 @@ class Stream {
   // at the start) and counted (protocols.md §1.3).
   std::size_t pull(std::vector<BehaviourFrame>& out);
 
+  // With StreamOptions::tap_features: appends the feature frames given to the source since the
+  // last call (frame k of the stream is feature frame k; floor(n·30/rate) in all) and returns how
+  // many.
+  std::size_t pull_features(std::vector<FeatureVec>& out);
+
   // Finished, and every frame pulled.
   bool done() const;
   std::uint32_t sample_rate_hz() const { return rate_; }
@@ -104,6 +112,8 @@ class Stream {
   std::vector<float> resampled_;
   std::vector<BehaviourVec> raw_;
   std::vector<BehaviourFrame> ready_;
+  bool tap_ = false;
+  std::vector<FeatureVec> tapped_;
   std::uint64_t samples_ = 0, features_in_ = 0, feature_limit_ = ~std::uint64_t{0};
   std::uint64_t raw_frames_ = 0, next_seq_ = 0, replaced_ = 0;
   BehaviourVec last_raw_{};
