@@ -24,6 +24,7 @@
 #include "behave/features/audio.hpp"
 #include "behave/features/extractor.hpp"
 #include "batch.hpp"
+#include "dialogue.hpp"
 
 namespace behave::tools {
 
@@ -37,6 +38,8 @@ struct GenerateArgs {
   double lookahead_ms = 0;
   std::uint64_t seed = 0;
   bool quiet = false;
+  bool smoothing_given = false;
+  DialogueOptions dialogue;
   BatchOptions batch{"generate"};
 };
 
@@ -181,6 +184,22 @@ int run_generate(const GenerateArgs& a) {
   // The stream library over the whole file: the daemon's code path. "causal" keeps its
   // smoothers and blink rule; "paper" and "none" take the raw frames.
   sh.so.causal_post = a.smoothing == "causal";
+  if (a.dialogue.active()) {
+    std::error_code ec;
+    if (a.inputs.size() != 1 || std::filesystem::is_directory(a.inputs[0], ec)) {
+      std::fprintf(stderr, "behave generate: --partner, --modes and --style take one agent recording (IN), got %zu input(s)%s\n",
+                   a.inputs.size(), a.inputs.size() == 1 ? " (a directory)" : "");
+      return 2;
+    }
+    if (a.smoothing_given && a.smoothing == "paper") {
+      std::fprintf(stderr, "behave generate: --smoothing paper filters the whole file afterwards; with --partner, --modes or "
+                           "--style the frames are the daemon's: --smoothing causal (the default then) or none\n");
+      return 2;
+    }
+    sh.so.causal_post = !a.smoothing_given || a.smoothing == "causal";
+    return run_dialogue_file("generate", *sh.source, sh.so, a.dialogue, a.inputs[0], a.output, a.format, a.seed == 0 ? 1 : a.seed,
+                             a.quiet);
+  }
   BatchOptions o = a.batch;
   o.quiet = a.quiet;
   // Files run on o.threads workers; LibTorch's threads share the cores among them (no
@@ -214,9 +233,11 @@ void add_generate_command(CLI::App& app, int& exit_code) {
       ->check(CLI::IsMember({"greta", "openface", "jsonl"}))
       ->default_val("openface");
   cmd->add_option("--smoothing", a->smoothing,
-                  "paper (Savitzky-Golay per group and the AU45 blink rule), causal (the daemon's filters) or none")
+                  "paper (Savitzky-Golay per group and the AU45 blink rule), causal (the daemon's filters) or none; with "
+                  "--partner, --modes or --style the default is causal")
       ->check(CLI::IsMember({"paper", "causal", "none"}))
-      ->default_val("paper");
+      ->default_val("paper")
+      ->each([a](const std::string&) { a->smoothing_given = true; });
   cmd->add_option("--smoothing-config", a->smoothing_config,
                   "With --smoothing causal: a behaved configuration file whose smoothing object sets the filters (the rest of "
                   "the file is not read); default: behaved's default smoothing");
@@ -230,9 +251,11 @@ void add_generate_command(CLI::App& app, int& exit_code) {
       ->default_val("none");
   cmd->add_option("--seed", a->seed, "Seed of the stochastic modes (reseeded per window)")->default_val(0);
   cmd->add_flag("-q,--quiet", a->quiet, "No summary, no progress");
+  add_dialogue_options(cmd, a->dialogue);
   add_batch_options(cmd, a->batch);
   cmd->footer("Example:\n  behave generate speech.wav -m models/default -o speech.greta.csv --format greta\n"
-              "  behave generate corpus/wav -m models/default -o corpus/generated --smoothing causal\n\n"
+              "  behave generate corpus/wav -m models/default -o corpus/generated --smoothing causal\n"
+              "  behave generate agent.wav --partner user.wav -m models/default -o dialogue.jsonl --format jsonl\n\n"
               "Exit status: 0 on success, 1 when an input or the bundle cannot be used (the message names it), 2 on a usage "
               "error.");
   cmd->callback([a, &exit_code] { exit_code = run_generate(*a); });

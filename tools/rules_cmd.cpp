@@ -1,6 +1,7 @@
 #include "rules_cmd.hpp"
 
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <memory>
 #include <string>
@@ -11,6 +12,7 @@
 #include "behave/features/audio.hpp"
 #include "behave/features/extractor.hpp"
 #include "batch.hpp"
+#include "dialogue.hpp"
 
 namespace behave::tools {
 
@@ -22,6 +24,8 @@ struct RulesArgs {
   std::uint64_t seed = 1;
   bool seed_per_file = false;
   bool quiet = false;
+  bool smoothing_given = false;
+  DialogueOptions dialogue;
   BatchOptions batch{"rules"};
 };
 
@@ -74,6 +78,19 @@ int run_rules(const RulesArgs& a, const std::string& input, const std::string& o
 }
 
 int run_rules_all(const RulesArgs& a) {
+  if (a.dialogue.active()) {
+    std::error_code ec;
+    if (a.inputs.size() != 1 || std::filesystem::is_directory(a.inputs[0], ec)) {
+      std::fprintf(stderr, "behave rules: --partner, --modes and --style take one agent recording (IN), got %zu input(s)%s\n",
+                   a.inputs.size(), a.inputs.size() == 1 ? " (a directory)" : "");
+      return 2;
+    }
+    core::RulesOptions o;
+    o.seed = a.seed;
+    core::StreamOptions so;  // the daemon's path: its smoothers, unless --smoothing says otherwise
+    so.causal_post = !a.smoothing_given || a.smoothing == "causal";
+    return run_dialogue_file("rules", core::RulesSource(o), so, a.dialogue, a.inputs[0], a.output, a.format, a.seed, a.quiet);
+  }
   BatchOptions o = a.batch;
   o.quiet = a.quiet;
   const char* suffix = a.format == "greta" ? ".greta.csv" : a.format == "jsonl" ? ".jsonl" : ".csv";
@@ -100,12 +117,17 @@ void add_rules_command(CLI::App& app, int& exit_code) {
       ->default_val("openface");
   cmd->add_option("--seed", a->seed, "Seed of every stochastic rule")->default_val(1);
   cmd->add_flag("--seed-per-file", a->seed_per_file, "With several inputs, file k (from 0, in input order) gets seed + k");
-  cmd->add_option("--smoothing", a->smoothing, "none (the teacher's own tracks) or causal (the daemon's smoothers, as behaved plays it)")
+  cmd->add_option("--smoothing", a->smoothing,
+                  "none (the teacher's own tracks) or causal (the daemon's smoothers, as behaved plays it); with --partner, "
+                  "--modes or --style the default is causal")
       ->check(CLI::IsMember({"none", "causal"}))
-      ->default_val("none");
+      ->default_val("none")
+      ->each([a](const std::string&) { a->smoothing_given = true; });
+  add_dialogue_options(cmd, a->dialogue);
   cmd->add_flag("-q,--quiet", a->quiet, "No summary");
   add_batch_options(cmd, a->batch);
-  cmd->footer("Example:\n  behave rules speech.wav -o speech.csv --seed 3\n  behave rules corpus/wav -o corpus/teacher --seed-per-file\n\n"
+  cmd->footer("Example:\n  behave rules speech.wav -o speech.csv --seed 3\n  behave rules corpus/wav -o corpus/teacher --seed-per-file\n"
+              "  behave rules agent.wav --partner user.wav -o dialogue.csv --style spc=0.5\n\n"
               "Exit status: 0 on success, 1 when an input cannot be used (the message names it), 2 on a usage error.");
   cmd->callback([a, &exit_code] { exit_code = run_rules_all(*a); });
 }
