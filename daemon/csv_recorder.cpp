@@ -54,12 +54,12 @@ void CsvRecorder::push(Event e) {
   cv_.notify_one();
 }
 
-void CsvRecorder::hello(const std::string& stream, std::uint64_t epoch) {
-  push({Event::Kind::hello, stream + "-" + std::to_string(epoch), {}});
+void CsvRecorder::hello(const std::string& stream, std::uint64_t epoch, bool modes) {
+  push({Event::Kind::hello, stream + "-" + std::to_string(epoch), {}, modes});
 }
 
-void CsvRecorder::frame(const std::string& stream, std::uint64_t epoch, const core::BehaviourFrame& f) {
-  push({Event::Kind::frame, stream + "-" + std::to_string(epoch), f});
+void CsvRecorder::frame(const std::string& stream, std::uint64_t epoch, const core::BehaviourFrame& f, const char* mode) {
+  push({Event::Kind::frame, stream + "-" + std::to_string(epoch), f, false, mode});
 }
 
 void CsvRecorder::end(const std::string& stream, std::uint64_t epoch) {
@@ -119,7 +119,7 @@ void CsvRecorder::handle(const Event& e) {
       if (opt_.openface) {
         f->openface_path = base + ".openface.csv";
         f->openface.open(f->openface_path, std::ios::binary | std::ios::trunc);
-        f->openface << core::openface_columns() << '\n';
+        f->openface << core::openface_columns() << (e.modes ? ",mode\n" : "\n");
         if (!f->openface) spdlog::warn("csv_out: {}: cannot write", f->openface_path);
       }
       if (opt_.greta25) {
@@ -137,7 +137,15 @@ void CsvRecorder::handle(const Event& e) {
       Files& f = *it->second;
       if (f.write_failed) return;
       try {
-        if (f.openface.is_open()) f.openface << core::openface_csv_row(e.frame);
+        if (f.openface.is_open()) {
+          if (e.mode) {
+            std::string row = core::openface_csv_row(e.frame);
+            row.back() = ',';
+            f.openface << row << e.mode << '\n';
+          } else {
+            f.openface << core::openface_csv_row(e.frame);
+          }
+        }
         if (f.greta.is_open()) {
           f.buf.clear();
           f.greta_rows.push(e.frame, f.buf);

@@ -33,8 +33,9 @@ class CsvRecorder {
   CsvRecorder(const CsvRecorder&) = delete;
   CsvRecorder& operator=(const CsvRecorder&) = delete;
 
-  void hello(const std::string& stream, std::uint64_t epoch);
-  void frame(const std::string& stream, std::uint64_t epoch, const core::BehaviourFrame& f);
+  // `modes`: the OpenFace recording gets a last column "mode" (conversation agent streams).
+  void hello(const std::string& stream, std::uint64_t epoch, bool modes = false);
+  void frame(const std::string& stream, std::uint64_t epoch, const core::BehaviourFrame& f, const char* mode = nullptr);
   void end(const std::string& stream, std::uint64_t epoch);
   // Writes what is queued, closes every file (completing the Greta files), joins the thread.
   void stop();
@@ -45,6 +46,8 @@ class CsvRecorder {
     enum class Kind { hello, frame, end } kind;
     std::string key;  // <stream>-<epoch>
     core::BehaviourFrame frame;
+    bool modes = false;          // hello
+    const char* mode = nullptr;  // frame: a core::mode_name() (static storage)
   };
   struct Files;
   void run();

@@ -88,6 +88,10 @@ daemon::PipelineOptions pipeline_options(const config::DaemonConfig& c) {
   o.workers = effective_workers(c.scheduling);
   o.batch_max = c.scheduling.batch_max;
   o.daemon = std::string("behaved/") + kVersion;
+  o.conversation = c.conversation;
+  // The listener's and the style's draws: inference.seed, 1 when it is 0 (behave generate/rules
+  // --partner use the same rule, so a dialogue gives the same frames offline).
+  o.conversation_seed = c.inference.seed ? c.inference.seed : 1;
   return o;
 }
 

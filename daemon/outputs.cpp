@@ -179,7 +179,23 @@ std::string Outputs::inactive_hello(const std::string& id) {
 
 std::string Outputs::ingest_start(std::uint64_t session, const net::IngestStart& st, std::string& message) {
   std::string err;
-  auto s = pipeline_.open(st.stream_id, "ws", st.sample_rate, true, err);
+  StreamRequest req;
+  req.role = st.role;
+  req.partner = st.partner;
+  req.publish = st.publish;
+  if (!st.style_json.empty()) {
+    try {
+      req.style = core::style_from_json(nlohmann::json::parse(st.style_json), cfg_.conversation.style, "style");
+    } catch (const std::exception& e) {  // the server checked it is a JSON object
+      message = e.what();
+      return "bad_start";
+    }
+  }
+  if (!cfg_.conversation.enabled && (!st.role.empty() || !st.partner.empty() || !st.style_json.empty())) {
+    message = "role, partner and style need the conversation layer (conversation.enabled is false)";
+    return "bad_start";
+  }
+  auto s = pipeline_.open(st.stream_id, "ws", st.sample_rate, true, err, req);
   if (!s) {
     message = "stream " + st.stream_id + " is already open";
     return err;
@@ -187,6 +203,27 @@ std::string Outputs::ingest_start(std::uint64_t session, const net::IngestStart&
   std::lock_guard<std::mutex> l(mu_);
   sessions_[session] = s;
   return "";
+}
+
+std::string Outputs::set_style(std::uint64_t session, const std::string& stream, const std::string& json, std::string& reply) {
+  std::string id = stream;
+  if (id.empty()) {
+    std::lock_guard<std::mutex> l(mu_);
+    const auto it = sessions_.find(session);
+    if (it == sessions_.end()) {
+      reply = "no open stream on this connection: send start first, or name the stream";
+      return "not_started";
+    }
+    id = pipeline_.info(*it->second).id;
+  }
+  nlohmann::json fields;
+  try {
+    fields = nlohmann::json::parse(json);
+  } catch (const std::exception&) {
+    reply = "not JSON";
+    return "bad_json";
+  }
+  return pipeline_.set_style(id, fields, reply);
 }
 
 double Outputs::ingest_audio(std::uint64_t session, const float* mono, std::size_t n) {
@@ -230,19 +267,21 @@ bool Outputs::is_push_target(const std::string& id) {
 }
 
 void Outputs::hello(const StreamInfo& s, const std::string& json) {
-  {
+  // A partner without a face of its own: its subscribers (and ingest client) learn of it, the
+  // recordings and the push outputs do not.
+  if (s.publish) {
     std::lock_guard<std::mutex> l(mu_);
     active_.emplace_back(s.id, s.is_ingest);
   }
-  if (csv_) csv_->hello(s.id, s.epoch);
+  if (csv_ && s.publish) csv_->hello(s.id, s.epoch, s.role == "agent");
   if (server_) server_->stream_hello(s.id, json, s.is_ingest);
-  if (udp_out_) udp_out_->hello(s.id, s.epoch, json);
+  if (udp_out_ && s.publish) udp_out_->hello(s.id, s.epoch, json);
 }
 
 void Outputs::frame(const StreamInfo& s, const OutFrame& out) {
   const core::BehaviourFrame& f = out.frame;
   if (server_) server_->stream_frame(s.id, out.json);
-  if (csv_) csv_->frame(s.id, s.epoch, f);
+  if (csv_) csv_->frame(s.id, s.epoch, f, out.mode);
   if ((udp_out_ || zmq_ || asap_ || vmc_) && is_push_target(s.id)) {
     if (udp_out_) udp_out_->frame(s.id, s.epoch, f);
     if (zmq_) zmq_->push(f);
@@ -252,8 +291,9 @@ void Outputs::frame(const StreamInfo& s, const OutFrame& out) {
 }
 
 void Outputs::end(const StreamInfo& s, const std::string& json) {
-  if (asap_ && is_push_target(s.id)) asap_->end_of_stream();
   if (server_) server_->stream_end(s.id, json);
+  if (!s.publish) return;
+  if (asap_ && is_push_target(s.id)) asap_->end_of_stream();
   if (udp_out_) udp_out_->end(s.id, s.epoch, json);
   if (csv_) csv_->end(s.id, s.epoch);
   std::lock_guard<std::mutex> l(mu_);

@@ -69,6 +69,7 @@ class Outputs : public net::ServerHandler, public Sink {
   double ingest_audio(std::uint64_t session, const float* mono, std::size_t n) override;
   double buffered_seconds(std::uint64_t session) override;
   void ingest_stop(std::uint64_t session, const std::string& reason) override;
+  std::string set_style(std::uint64_t session, const std::string& stream, const std::string& json, std::string& reply) override;
 
   // Sink
   void hello(const StreamInfo& s, const std::string& json) override;

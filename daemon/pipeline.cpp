@@ -14,6 +14,9 @@
 #include <spdlog/spdlog.h>
 
 #include "behave/core/formats.hpp"
+#include "behave/core/style.hpp"
+
+#include <nlohmann/json.hpp>
 
 namespace behave::daemon {
 
@@ -33,6 +36,16 @@ constexpr const char* kStageHelp =
 constexpr double kComputeMarginS = 0.020;
 using Seconds = std::chrono::duration<double>;
 }  // namespace
+
+// A partner stream's voice (features 0 and 1 of each frame), for its agents: the newest minute.
+struct Pipeline::PartnerTrack {
+  static constexpr std::size_t kKeepFrames = 60 * core::kFps;
+  std::mutex mu;
+  std::deque<std::array<float, 2>> v;  // frames [base, total)
+  std::uint64_t base = 0, total = 0;
+  bool ended = false;
+  std::optional<Clock::time_point> anchor;  // the partner's audio time 0 on the daemon's clock
+};
 
 struct Pipeline::Stream {
   StreamInfo info;
@@ -57,6 +70,17 @@ struct Pipeline::Stream {
   std::vector<core::BehaviourFrame> fresh;  // pulled from the chain, not yet queued
   std::uint64_t computed = 0, replaced = 0;
   bool input_finished = false;
+  // Conversation (worker state): an agent's stage and its partner's track; a partner's own track.
+  std::unique_ptr<core::ConversationStage> conv;
+  std::shared_ptr<PartnerTrack> ptrack, own_track;
+  std::uint64_t ptrack_read = 0;
+  bool ptrack_linked = false, ptrack_ended_fed = false;
+  std::vector<core::FeatureVec> feats;
+  std::vector<core::ConversationFrame> cframes;
+  std::uint64_t partner_missing = 0;
+  // Under mu: the style asked for (set_style), taken by the worker.
+  core::Style style;
+  std::optional<core::Style> pending_style;
 
   Clock::time_point due(std::uint64_t seq, double latency_s) const {
     return *anchor + std::chrono::duration_cast<Clock::duration>(Seconds((static_cast<double>(seq) + 0.5) / core::kFps + latency_s));
@@ -176,6 +200,9 @@ std::string Pipeline::hello_json(const StreamInfo& s, bool active) const {
   h.active = active;
   h.source = s.source;
   h.sample_rate = s.sample_rate;
+  h.role = s.role;
+  h.partner = s.partner;
+  if (!s.style.empty()) h.extra = "\"style\":" + s.style;
   return core::hello_json(h);
 }
 
@@ -197,10 +224,32 @@ std::uint64_t Pipeline::next_epoch(const std::string& id) {
 }
 
 Pipeline::StreamPtr Pipeline::open(const std::string& id, const std::string& source, std::uint32_t rate, bool is_ingest,
-                                   std::string& error) {
+                                   std::string& error, const StreamRequest& req) {
   auto s = std::make_shared<Stream>();
+  const auto& cc = opt_.conversation;
+  std::string role, partner;
+  bool publish = true;
+  if (cc.enabled) {
+    const bool listed = std::find(cc.partner_streams.begin(), cc.partner_streams.end(), id) != cc.partner_streams.end();
+    role = !req.role.empty() ? req.role : listed ? "partner" : "agent";
+    if (role == "partner") {
+      publish = req.publish;
+    } else {
+      partner = !req.partner.empty() ? req.partner : cc.partner;
+      if (partner == id) partner.clear();  // the configuration's partner speaking as an agent
+    }
+  }
   try {
-    s->chain = std::make_unique<core::Stream>(source_, opt_.stream, rate);
+    if (role == "partner" && !publish) {
+      core::StreamOptions fo;
+      fo.causal_post = false;
+      fo.tap_features = true;
+      s->chain = std::make_unique<core::Stream>(features_only_, fo, rate);
+    } else {
+      core::StreamOptions so = opt_.stream;
+      so.tap_features = role == "agent";
+      s->chain = std::make_unique<core::Stream>(source_, so, rate);
+    }
   } catch (const std::invalid_argument& e) {
     error = "bad_start";
     spdlog::warn("stream {}: {}", id, e.what());
@@ -222,7 +271,19 @@ Pipeline::StreamPtr Pipeline::open(const std::string& id, const std::string& sou
         }
         previous = o;  // the latest (streams_ is in opening order)
       }
-    s->info = {id, next_epoch(id), source, rate, is_ingest};
+    s->info = {id, next_epoch(id), source, rate, is_ingest, role, partner, publish};
+    if (role == "agent") {
+      core::ConversationOptions co;
+      co.seed = opt_.conversation_seed;
+      co.style = req.style ? *req.style : cc.style;
+      s->style = co.style;
+      s->info.style = core::style_json(co.style);
+      s->conv = std::make_unique<core::ConversationStage>(co);
+    }
+    if (role == "partner") {
+      s->own_track = std::make_shared<PartnerTrack>();
+      partners_[id] = s->own_track;
+    }
     if (previous) {
       {
         std::lock_guard<std::mutex> ol(previous->mu);
@@ -241,7 +302,8 @@ Pipeline::StreamPtr Pipeline::open(const std::string& id, const std::string& sou
   } else {
     const std::string hello = hello_json(s->info, true);
     for (Sink* k : sinks_) k->hello(s->info, hello);
-    spdlog::info("stream {} epoch {} opened ({}, {} Hz)", id, s->info.epoch, source, rate);
+    spdlog::info("stream {} epoch {} opened ({}, {} Hz{}{})", id, s->info.epoch, source, rate, role.empty() ? "" : ", " + role,
+                 partner.empty() ? "" : ", partner " + partner);
   }
   metrics_.add("behave_streams_started_total", "source=\"" + source + "\"", 1, "Streams opened");
   return s;
@@ -438,8 +500,62 @@ void Pipeline::process(Stream& s, std::vector<std::pair<Stream*, std::uint64_t>>
   while (s.chain->next_window(xbatch, j)) windows.emplace_back(&s, j);
 }
 
-// The frames the stream's chain has finished: serialised once, handed to the ingest client at
-// once, queued for their release time.
+void Pipeline::link_partner(Stream& s) {
+  std::shared_ptr<PartnerTrack> t;
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    const auto it = partners_.find(s.info.partner);
+    if (it != partners_.end()) t = it->second;
+  }
+  if (t && t != s.ptrack) {  // a partner (or its new epoch) appeared: link it at its next anchor
+    s.ptrack = t;
+    s.ptrack_linked = false;
+    s.ptrack_ended_fed = false;
+  }
+}
+
+void Pipeline::feed_partner(Stream& s) {
+  if (!s.ptrack) return;
+  PartnerTrack& t = *s.ptrack;
+  std::vector<core::FeatureVec> f;
+  bool ended = false;
+  {
+    std::lock_guard<std::mutex> l(t.mu);
+    if (!s.ptrack_linked) {
+      std::optional<Clock::time_point> mine;
+      {
+        std::lock_guard<std::mutex> sl(s.mu);
+        mine = s.anchor;
+      }
+      if (!t.anchor || !mine) return;  // one of them has no audio yet: the partner reads as silence
+      // The partner's frame p is the agent's frame k = p − offset: its audio started offset frames earlier.
+      const auto offset = static_cast<std::int64_t>(std::llround(Seconds(*mine - *t.anchor).count() * core::kFps));
+      s.conv->link_partner(offset, t.base);
+      s.ptrack_linked = true;
+      s.ptrack_read = t.base;
+      spdlog::info("stream {} epoch {}: listens to partner {} (its audio {} frames earlier)", s.info.id, s.info.epoch, s.info.partner,
+                   offset);
+    }
+    if (s.ptrack_read < t.base) s.ptrack_read = t.base;  // fell a minute behind: those frames are gone
+    for (std::uint64_t p = s.ptrack_read; p < t.total; ++p) {
+      core::FeatureVec v{};
+      v[0] = t.v[static_cast<std::size_t>(p - t.base)][0];
+      v[1] = t.v[static_cast<std::size_t>(p - t.base)][1];
+      f.push_back(v);
+    }
+    s.ptrack_read = t.total;
+    ended = t.ended;
+  }
+  if (!f.empty()) s.conv->partner_features(f);
+  if (ended && !s.ptrack_ended_fed) {
+    s.conv->partner_ended();
+    s.ptrack_ended_fed = true;
+  }
+}
+
+// The frames the stream's chain has finished (through the conversation stage for an agent):
+// serialised once, handed to the ingest client at once, queued for their release time. A
+// partner's voice goes to its track; its neutral frames go nowhere.
 void Pipeline::collect(Stream& s) {
   s.fresh.clear();
   s.chain->pull(s.fresh);
@@ -449,11 +565,83 @@ void Pipeline::collect(Stream& s) {
                  "Source frames replaced because not finite");
     s.replaced = s.chain->frames_replaced();
   }
-  const bool all = s.input_finished && s.chain->done();
-  if (s.fresh.empty() && !all) return;
   std::vector<OutFrame> out;
-  out.reserve(s.fresh.size());
-  for (const auto& f : s.fresh) out.push_back({f, std::make_shared<const std::string>(core::frame_json(f))});
+  bool all = s.input_finished && s.chain->done();
+  if (s.own_track) {  // a partner
+    s.feats.clear();
+    s.chain->pull_features(s.feats);
+    std::optional<Clock::time_point> anchor;
+    {
+      std::lock_guard<std::mutex> l(s.mu);
+      anchor = s.anchor;
+    }
+    std::lock_guard<std::mutex> l(s.own_track->mu);
+    PartnerTrack& t = *s.own_track;
+    if (anchor && !t.anchor) t.anchor = anchor;
+    for (const auto& f : s.feats) t.v.push_back({f[0], f[1]});
+    t.total += s.feats.size();
+    while (t.v.size() > PartnerTrack::kKeepFrames) {
+      t.v.pop_front();
+      ++t.base;
+    }
+    if (all) t.ended = true;
+  }
+  if (!s.info.publish) {
+    s.fresh.clear();
+  } else if (s.conv) {
+    {
+      std::lock_guard<std::mutex> l(s.mu);
+      if (s.pending_style) s.conv->set_style(*s.pending_style);
+      s.pending_style.reset();
+    }
+    s.feats.clear();
+    s.chain->pull_features(s.feats);
+    s.conv->agent_features(s.feats);
+    s.conv->source_frames(s.fresh);
+    if (!s.info.partner.empty()) {
+      link_partner(s);
+      feed_partner(s);
+    }
+    s.cframes.clear();
+    s.conv->pull(s.cframes);
+    if (s.conv->waiting() > 0) {
+      // Frames that wait for the partner's voice go without it shortly before their release time.
+      const auto now = Clock::now();
+      std::uint64_t last = 0;
+      bool force = false;
+      {
+        std::lock_guard<std::mutex> l(s.mu);
+        const auto margin = std::chrono::duration_cast<Clock::duration>(Seconds(opt_.partner_wait_margin_s));
+        for (std::uint64_t k = s.conv->next_seq(); k < s.conv->next_seq() + s.conv->waiting(); ++k) {
+          if (!s.anchor || s.due(k, latency_s_) - margin > now) break;
+          last = k;
+          force = true;
+        }
+      }
+      if (force) s.conv->pull_forced(last, s.cframes);
+    }
+    std::uint64_t missing = 0;
+    out.reserve(s.cframes.size());
+    for (const auto& c : s.cframes) {
+      core::FrameMeta m;
+      m.mode = core::mode_name(c.mode);
+      if (c.style_changed) m.extra = "\"style\":" + core::style_json(s.conv->style());
+      missing += c.partner_missing;
+      out.push_back({c.frame, std::make_shared<const std::string>(core::frame_json(c.frame, m)), core::mode_name(c.mode)});
+    }
+    if (missing) {
+      if (s.partner_missing == 0)
+        spdlog::warn("stream {}: partner {}'s voice came too late for a frame; read as silence", s.info.id, s.info.partner);
+      s.partner_missing += missing;
+      metrics_.add("behave_partner_frames_missing_total", "", static_cast<double>(missing),
+                   "Agent frames computed without their partner's voice (it came too late), read as silence");
+    }
+    all = all && s.conv->waiting() == 0;
+  } else {
+    out.reserve(s.fresh.size());
+    for (const auto& f : s.fresh) out.push_back({f, std::make_shared<const std::string>(core::frame_json(f))});
+  }
+  if (out.empty() && !all) return;
   s.computed += out.size();
   if (s.info.is_ingest) {
     for (const auto& f : out)
@@ -496,6 +684,8 @@ void Pipeline::collect(Stream& s) {
   }
   if (all) {  // its chain (resampler, features, windows, smoother) is no longer needed
     s.chain.reset();
+    s.conv.reset();
+    s.ptrack.reset();
     s.fresh = {};
   }
   {
@@ -567,6 +757,36 @@ void Pipeline::release_loop() {
   }
 }
 
+std::string Pipeline::set_style(const std::string& id, const nlohmann::json& fields, std::string& reply) {
+  StreamPtr s;
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    for (auto it = streams_.rbegin(); it != streams_.rend(); ++it)
+      if ((*it)->info.id == id && !(*it)->ended) {
+        s = *it;
+        break;
+      }
+  }
+  if (!s) {
+    reply = "no open stream \"" + id + "\"";
+    return "not_found";
+  }
+  if (s->info.role != "agent") {
+    reply = "stream \"" + id + "\" is " + (s->info.role.empty() ? "not a conversation stream (conversation.enabled is false)" : "a partner: it has no face to style");
+    return "not_agent";
+  }
+  std::lock_guard<std::mutex> l(s->mu);
+  try {
+    s->style = core::style_from_json(fields, s->style, "style", {"type", "stream"});
+  } catch (const std::invalid_argument& e) {
+    reply = e.what();
+    return "bad_style";
+  }
+  s->pending_style = s->style;
+  reply = core::style_json(s->style);
+  return "";
+}
+
 void Pipeline::emit_end(Stream& s) {
   if (s.ended) return;
   core::EndInfo e;
@@ -590,6 +810,14 @@ void Pipeline::emit_end(Stream& s) {
   StreamPtr next;  // the epoch that waited for this one
   {
     std::lock_guard<std::mutex> l(mu_);
+    if (s.own_track) {
+      {
+        std::lock_guard<std::mutex> tl(s.own_track->mu);
+        s.own_track->ended = true;
+      }
+      const auto it = partners_.find(s.info.id);
+      if (it != partners_.end() && it->second == s.own_track) partners_.erase(it);
+    }
     std::erase_if(streams_, [&](const StreamPtr& p) { return p.get() == &s; });
     for (const auto& o : streams_)
       if (o->after == &s) {

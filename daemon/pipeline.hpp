@@ -25,6 +25,7 @@
 #include <list>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <unordered_map>
@@ -32,8 +33,11 @@
 
 #include "behave/core/behaviour.hpp"
 #include "behave/core/behaviour_source.hpp"
+#include "behave/core/conversation.hpp"
 #include "behave/core/stream.hpp"
 #include "metrics.hpp"
+
+#include <nlohmann/json_fwd.hpp>
 
 namespace behave::daemon {
 
@@ -43,12 +47,27 @@ struct StreamInfo {
   std::string source;  // mic, ws, udp, file
   std::uint32_t sample_rate = 16000;
   bool is_ingest = false;
+  // Conversation (core/conversation.hpp): "agent" (a face, with modes), "partner" (listened to:
+  // no face of its own unless `publish`), or "" with conversation.enabled false.
+  std::string role;
+  std::string partner;  // an agent's partner stream id, "" = none
+  bool publish = true;  // false: its frames go to no sink (a partner)
+  std::string style;    // an agent's style at its start (style.hpp JSON), for its hello
+};
+
+// What a source asks of a new stream beyond its id (a WebSocket start's role, partner, style).
+struct StreamRequest {
+  std::string role;     // "" = "partner" if conversation.partner_streams names the id, else "agent"
+  std::string partner;  // "" = conversation.partner
+  bool publish = false;  // a partner's own face too
+  std::optional<core::Style> style;  // "" = conversation.style
 };
 
 // A computed frame and its JSON (protocols.md §2.2), serialised once for every sink.
 struct OutFrame {
   core::BehaviourFrame frame;
   std::shared_ptr<const std::string> json;
+  const char* mode = nullptr;  // agent streams: core::mode_name()
 };
 
 class Sink {
@@ -79,6 +98,11 @@ struct PipelineOptions {
   // the heap keeps its high-water mark, fragmented (docs/reliability.md, soak).
   double trim_interval_s = 10;
   std::string daemon = "behaved/0.1.0";
+  core::ConversationConfig conversation;
+  std::uint64_t conversation_seed = 1;
+  // How long before its release time a frame stops waiting for its partner's voice (then read as
+  // silence, counted in behave_partner_frames_missing_total).
+  double partner_wait_margin_s = 0.06;
 };
 
 class Pipeline {
@@ -104,7 +128,11 @@ class Pipeline {
   // released at once and ended instead: a restart never waits for the clock). Its hello goes to
   // the sinks before open() returns. The epoch counts restarts of the same id.
   StreamPtr open(const std::string& id, const std::string& source, std::uint32_t sample_rate, bool is_ingest,
-                 std::string& error);
+                 std::string& error, const StreamRequest& request = {});
+  // A new style for the agent stream `id` (its open epoch): `fields` is a JSON object of style
+  // fields (style.hpp), applied over the stream's current style. Returns "" and the style in
+  // effect as JSON in `reply`, or an error code ("not_found", "bad_style") and the message.
+  std::string set_style(const std::string& id, const nlohmann::json& fields, std::string& reply);
   // Mono samples at the stream's rate (finite; the sources validate). Never blocks.
   void push(Stream& s, const float* mono, std::size_t n);
   // Seconds of audio received but not yet processed.
@@ -138,6 +166,14 @@ class Pipeline {
   void emit_end(Stream& s);
   void maybe_trim_heap();  // a worker, after its round
   std::uint64_t next_epoch(const std::string& id);  // under mu_
+  void link_partner(Stream& s);                      // a worker: the agent's partner track
+  void feed_partner(Stream& s);                      // a worker: new partner frames into the agent's stage
+
+ public:
+  struct PartnerTrack;
+ private:
+  core::FeaturesOnlySource features_only_;
+  std::unordered_map<std::string, std::shared_ptr<PartnerTrack>> partners_;  // under mu_: by stream id
 
   const core::BehaviourSource& source_;
   PipelineOptions opt_;

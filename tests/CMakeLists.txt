@@ -101,7 +101,7 @@ target_link_libraries(behave_ws_client PUBLIC behave_defaults Boost::boost Threa
 
 # The real behaved on loopback (WebSocket, UDP, ZeroMQ, signals).
 behave_test(test_e2e
-  SOURCES e2e/test_daemon.cpp
+  SOURCES e2e/test_daemon.cpp e2e/test_conversation_e2e.cpp
   LIBS behave_ws_client behave::net behave::formats behave::features nlohmann_json::nlohmann_json PkgConfig::ZMQ Boost::boost
   LABELS "e2e")
 target_include_directories(test_e2e PRIVATE net)

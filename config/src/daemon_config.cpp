@@ -226,6 +226,33 @@ std::string check_output_source(const std::string& s) {
   return s == "auto" || net::valid_stream_id(s) ? "" : "must be \"auto\" or a stream id of 1-32 characters A-Z a-z 0-9 _ . -";
 }
 
+std::string check_partner_id(const std::string& s) {
+  return s.empty() || net::valid_stream_id(s) ? "" : "must be \"\" (none) or a stream id of 1-32 characters A-Z a-z 0-9 _ . -";
+}
+std::string check_stream_id(const std::string& s) {
+  return net::valid_stream_id(s) ? "" : "must be a stream id of 1-32 characters A-Z a-z 0-9 _ . -";
+}
+
+Schema<core::ConversationConfig> conversation_schema() {
+  using C = core::ConversationConfig;
+  Schema<C> t;
+  t.add(boolean<C>({"enabled"}, &C::enabled,
+                   "agent streams get modes (speaking, listening, idle: the listener's rules and idle behaviour when the "
+                   "agent is silent) and a style; false: every frame is the model's, as before"));
+  t.add(text<C>({"partner"}, &C::partner, 32, true,
+                "the partner stream every agent stream listens to when its start names none (e.g. \"mic\" for the "
+                "interlocutor's microphone); \"\" = none",
+                &check_partner_id, "\"\" or [A-Za-z0-9_.-]{1,32}"));
+  t.add(strings<C>({"partner_streams"}, &C::partner_streams, 64, &check_stream_id, "stream ids, at most 64",
+                   "streams that are partners whatever their source (mic, file, UDP, WebSocket): their speech is listened "
+                   "to, their faces are not published"));
+  for (const auto& f : core::style_fields()) {
+    t.add(number<C>({"style", f.name}, [m = f.member](C& c) -> double& { return c.style.*m; }, f.lo, f.hi,
+                    std::string("the default style of agent streams: ") + f.help));
+  }
+  return t;
+}
+
 }  // namespace
 
 // ---- The whole table ----------------------------------------------------------------------------
@@ -258,6 +285,7 @@ const Schema<DaemonConfig>& daemon_schema() {
                     "on SIGTERM or SIGINT: how long open ingest streams get to finish (no new stream is accepted, /healthz "
                     "answers 503 \"draining\"), after which the rest end with reason shutdown; a second signal ends them at "
                     "once, s"));
+    t.mount({"conversation"}, conversation_schema(), [](D& d) -> core::ConversationConfig& { return d.conversation; });
     t.add(choice<D>({"log", "level"}, [](D& d) -> LogLevel& { return d.log.level; }, kLogLevel,
                     "the least severe message logged; SIGHUP applies a new level at once"));
     t.add(choice<D>({"log", "target"}, [](D& d) -> LogTarget& { return d.log.target; }, kLogTarget,

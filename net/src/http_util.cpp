@@ -250,7 +250,7 @@ IngestText parse_ingest_text(std::string_view text, std::uint64_t session, const
   const auto t = j.find("type");
   if (t == j.end() || !t->is_string()) {
     r.kind = IngestText::kUnknownType;
-    r.error = "missing \"type\" (expected \"start\" or \"stop\")";
+    r.error = "missing \"type\" (expected \"start\", \"stop\" or \"style\")";
     return r;
   }
   const auto& type = t->get_ref<const std::string&>();
@@ -258,16 +258,28 @@ IngestText parse_ingest_text(std::string_view text, std::uint64_t session, const
     r.kind = IngestText::kStop;
     return r;
   }
+  if (type == "style") {
+    r.kind = IngestText::kStyle;
+    if (const auto st = j.find("stream"); st != j.end()) {
+      if (!st->is_string() || !valid_stream_id(st->get_ref<const std::string&>())) {
+        r.error = "stream must match [A-Za-z0-9_.-]{1,32}, got " + short_dump(*st);
+        return r;
+      }
+      r.style_stream = st->get<std::string>();
+    }
+    r.start_ok = true;
+    return r;
+  }
   if (type != "start") {
     r.kind = IngestText::kUnknownType;
-    r.error = "unknown type " + short_dump(*t) + " (expected \"start\" or \"stop\")";
+    r.error = "unknown type " + short_dump(*t) + " (expected \"start\", \"stop\" or \"style\")";
     return r;
   }
   r.kind = IngestText::kStart;
   IngestStart& s = r.start;
   for (const auto& [key, val] : j.items()) {
     if (key != "type" && key != "sample_rate" && key != "format" && key != "channels" && key != "stream" &&
-        key != "frames") {
+        key != "frames" && key != "role" && key != "partner" && key != "publish" && key != "style") {
       r.error = "unknown field \"" + key.substr(0, 40) + "\"";
       return r;
     }
@@ -327,6 +339,50 @@ IngestText parse_ingest_text(std::string_view text, std::uint64_t session, const
       return r;
     }
     s.frames = fr->get<bool>();
+  }
+  if (const auto ro = j.find("role"); ro != j.end()) {
+    if (!ro->is_string() || (ro->get_ref<const std::string&>() != "agent" && ro->get_ref<const std::string&>() != "partner")) {
+      r.error = "role must be \"agent\" or \"partner\", got " + short_dump(*ro);
+      return r;
+    }
+    s.role = ro->get<std::string>();
+  }
+  if (const auto pa = j.find("partner"); pa != j.end()) {
+    if (!pa->is_string() || !valid_stream_id(pa->get_ref<const std::string&>())) {
+      r.error = "partner must be a stream id matching [A-Za-z0-9_.-]{1,32}, got " + short_dump(*pa);
+      return r;
+    }
+    if (s.role == "partner") {
+      r.error = "partner: a partner stream has no partner of its own (role is \"partner\")";
+      return r;
+    }
+    if (pa->get_ref<const std::string&>() == s.stream_id) {
+      r.error = "partner \"" + s.stream_id + "\" is this stream: an agent listens to another stream";
+      return r;
+    }
+    s.partner = pa->get<std::string>();
+  }
+  if (const auto pu = j.find("publish"); pu != j.end()) {
+    if (!pu->is_boolean()) {
+      r.error = "publish must be true or false, got " + short_dump(*pu);
+      return r;
+    }
+    if (s.role != "partner") {
+      r.error = "publish: only a partner stream (role \"partner\") has a face to publish or not";
+      return r;
+    }
+    s.publish = pu->get<bool>();
+  }
+  if (const auto sy = j.find("style"); sy != j.end()) {
+    if (!sy->is_object()) {
+      r.error = "style must be an object of style fields, got " + short_dump(*sy);
+      return r;
+    }
+    if (s.role == "partner") {
+      r.error = "style: a partner stream has no face to style (role is \"partner\")";
+      return r;
+    }
+    s.style_json = sy->dump();
   }
   r.start_ok = true;
   return r;

@@ -52,10 +52,11 @@ std::string_view content_type_for(std::string_view path);
 
 // One text message on /v1/ingest.
 struct IngestText {
-  enum Kind { kBadJson, kUnknownType, kStart, kStop } kind = kBadJson;
-  std::string error;       // bad_json / unknown_type / bad_start message
-  bool start_ok = false;   // kind == start: false → bad_start with `error`
+  enum Kind { kBadJson, kUnknownType, kStart, kStop, kStyle } kind = kBadJson;
+  std::string error;       // bad_json / unknown_type / bad_start / bad_style message
+  bool start_ok = false;   // kind == start: false → bad_start with `error`; style: false → bad_style
   IngestStart start;
+  std::string style_stream;  // kind == style: its "stream" ("" = none)
 };
 // default stream id: `url_stream` when the session was opened as /v1/ingest?stream=<id> (a
 // `stream` field must then be the same id), else "ws-<session>".

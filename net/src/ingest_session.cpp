@@ -89,6 +89,22 @@ void IngestSession::handle_text(std::string_view s) {
       else
         start_stream(m.start);
       break;
+    case IngestText::kStyle: {
+      if (!m.start_ok) {
+        send_error("bad_style", m.error);
+        break;
+      }
+      if (!stream_open_) {
+        send_error("not_started", "style without an open stream: send start first");
+        break;
+      }
+      if (!m.style_stream.empty() && m.style_stream != st_.stream_id) {
+        send_error("bad_style", "stream \"" + m.style_stream + "\" is not this connection's stream \"" + st_.stream_id + "\"");
+        break;
+      }
+      style_request(st_.stream_id, std::string(s));
+      break;
+    }
     case IngestText::kStop:
       if (!stream_open_)
         send_error("not_started", "stop without an open stream");

@@ -1,5 +1,7 @@
 #include "ws_session.hpp"
 
+#include <nlohmann/json.hpp>
+
 #include <algorithm>
 #include <chrono>
 #include <utility>
@@ -140,6 +142,26 @@ void WsSession::send_error(std::string_view code, std::string_view message, int 
   if (count) count_error(code);
   ctx_.log->debug("ws {}: error {}: {}", id_, code, message);
   enqueue(Item{std::make_shared<const std::string>(error_json(code, message, close_code != 0)), false, close_code});
+}
+
+void WsSession::style_request(const std::string& stream, const std::string& json) {
+  std::string reply, code;
+  try {
+    code = ctx_.handler.set_style(id_, stream, json, reply);
+  } catch (const std::exception& e) {
+    ctx_.log->error("ws {}: set_style threw: {}", id_, e.what());
+    code = "internal";
+    reply = "the daemon could not apply the style";
+  }
+  if (!code.empty()) {
+    send_error(code, reply);
+    return;
+  }
+  ctx_.log->info("ws {}: style of stream {}: {}", id_, stream, reply);
+  std::string ack = "{\"type\":\"style\"";
+  if (!stream.empty()) ack += ",\"stream\":" + nlohmann::json(stream).dump();
+  ack += ",\"style\":" + reply + "}";
+  enqueue(Item{std::make_shared<const std::string>(std::move(ack)), false, 0});
 }
 
 void WsSession::enqueue(Item it) {

@@ -85,6 +85,9 @@ class WsSession : public std::enable_shared_from_this<WsSession> {
   void do_read();
   void send_error(std::string_view code, std::string_view message, int close_code = 0, bool count = true);
   void enqueue(Item it);
+  // A style message (`json`, its type checked) for `stream` ("" = the handler's choice): the
+  // handler's error, or the reply {"type":"style","stream":…,"style":{…}} to this client.
+  void style_request(const std::string& stream, const std::string& json);
 
   ServerContext& ctx_;
   Hub& hub_;

@@ -634,3 +634,70 @@ TEST(ConfigEffectsE2E, ShutdownDrainKey) {
                 "SIGTERM to the stream's end: " + std::to_string(t_zero) + " s with drain_s 0, " +
                     std::to_string(t_drain) + " s with 1.5 (ends: " + r_zero + ", " + r_drain + ")");
 }
+
+// conversation.*: one daemon with every key changed (enabled aside), one with enabled false.
+TEST(ConfigEffectsE2E, ConversationKeys) {
+  struct Key {
+    const char* pointer;
+    const char* name;
+    double value;
+  };
+  const std::vector<Key> style = {{"/conversation/style/oac", "oac", 0.5},        {"/conversation/style/spc", "spc", 0.5},
+                                  {"/conversation/style/tmp", "tmp", 0.5},        {"/conversation/style/fld", "fld", 0.5},
+                                  {"/conversation/style/pwr", "pwr", 0.5},        {"/conversation/style/rep", "rep", 0.5},
+                                  {"/conversation/style/head", "head", 0.5},      {"/conversation/style/gaze", "gaze", 1.5},
+                                  {"/conversation/style/eyebrows", "eyebrows", 0.25}, {"/conversation/style/mouth", "mouth", 0.25},
+                                  {"/conversation/style/blink", "blink", 0.25}};
+  json st = json::object();
+  for (const auto& k : style) st[k.name] = k.value;
+  auto run = [](const json& conversation, json& agent_hello, json& user_hello, json& agent_frame, bool& user_frames) {
+    const std::uint16_t http = free_port();
+    const json cfg = {{"model", "rules"},
+                      {"http", {{"port", http}}},
+                      {"greta", {{"zmq", {{"enabled", false}}}}},
+                      {"source", {{"mode", "none"}}},
+                      {"shutdown", {{"drain_s", 0}}},
+                      {"conversation", conversation}};
+    Daemon d(cfg.dump());
+    WsClient user, agent;
+    ASSERT_TRUE(user.connect(http, "/v1/ingest?stream=user")) << user.error();
+    ASSERT_TRUE(user.send_text(R"({"type":"start","sample_rate":16000,"format":"s16le"})"));
+    user_hello = json::parse(user.read(5).value_or("{}"));
+    ASSERT_TRUE(agent.connect(http, "/v1/ingest?stream=agent")) << agent.error();
+    ASSERT_TRUE(agent.send_text(R"({"type":"start","sample_rate":16000,"format":"s16le"})"));
+    agent_hello = json::parse(agent.read(5).value_or("{}"));
+    const std::vector<std::int16_t> pcm(16000, 0);
+    ASSERT_TRUE(user.send_binary(pcm.data(), pcm.size() * 2));
+    ASSERT_TRUE(agent.send_binary(pcm.data(), pcm.size() * 2));
+    ASSERT_TRUE(user.send_text(R"({"type":"stop"})"));
+    ASSERT_TRUE(agent.send_text(R"({"type":"stop"})"));
+    user_frames = false;
+    for (auto m = user.read(10); m; m = user.read(10)) {
+      const json j = json::parse(*m);
+      user_frames = user_frames || j.value("type", "") == "frame";
+      if (j.value("type", "") == "end") break;
+    }
+    for (auto m = agent.read(10); m; m = agent.read(10)) {
+      const json j = json::parse(*m);
+      if (j.value("type", "") == "frame") {
+        agent_frame = j;
+        break;
+      }
+    }
+    d.signal(SIGTERM);
+    EXPECT_EQ(d.wait(15), 0) << d.log();
+  };
+  json ah, uh, af, ah0, uh0, af0;
+  bool uf = true, uf0 = false;
+  run({{"partner", "user"}, {"partner_streams", {"user"}}, {"style", st}}, ah, uh, af, uf);
+  run({{"enabled", false}}, ah0, uh0, af0, uf0);
+  expect_effect("/conversation/enabled", !af0.contains("mode") && !af0.contains("style") && !ah0["stream"].contains("role") &&
+                                             af.value("mode", "") == "idle",
+                "frames with it: mode " + af.value("mode", "?") + "; without: " + af0.dump().substr(0, 80));
+  expect_effect("/conversation/partner", ah["stream"].value("partner", "") == "user", ah.dump().substr(0, 300));
+  expect_effect("/conversation/partner_streams", uh["stream"].value("role", "") == "partner" && !uf && uf0,
+                "user's hello " + uh.dump().substr(0, 300));
+  for (const auto& k : style)
+    expect_effect(k.pointer, ah["style"].value(k.name, -9.0) == k.value && af["style"].value(k.name, -9.0) == k.value,
+                  "hello style " + ah["style"].dump() + ", first frame's " + af["style"].dump());
+}

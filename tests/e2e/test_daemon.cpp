@@ -626,13 +626,15 @@ TEST(DaemonE2E, CsvOutRecordsTheStreamAsOpenFaceAndGreta25Files) {
   ASSERT_FALSE(greta.empty()) << "no tts-*.greta25.csv in " << dir;
   const auto of = lines_of(openface);
   ASSERT_EQ(of.size(), 91u);
-  EXPECT_EQ(of[0], behave::core::openface_columns());
+  // An agent stream (conversation.enabled, the default): the OpenFace columns and its mode.
+  EXPECT_EQ(of[0], behave::core::openface_columns() + ",mode");
   for (std::size_t k = 0; k < 90; ++k) {
     std::vector<std::string> f;
     std::stringstream row(of[k + 1]);
     for (std::string c; std::getline(row, c, ',');) f.push_back(c);
-    ASSERT_EQ(f.size(), 53u) << of[k + 1];
+    ASSERT_EQ(f.size(), 54u) << of[k + 1];
     EXPECT_EQ(f[0], std::to_string(k + 1));
+    EXPECT_EQ(f[53], frames[k]["mode"].get<std::string>()) << "frame " << k;
     // AU01_r … AU45_r are columns 19–35, written with 2 decimals.
     for (std::size_t a = 0; a < 17; ++a)
       EXPECT_NEAR(std::stod(f[19 + a]), frames[k]["au"][a].get<double>(), 0.0051) << "frame " << k << " AU " << a;
@@ -833,14 +835,15 @@ TEST(DaemonE2E, StartUpFailuresHaveDistinctExitStatuses) {
 
 // model.md §10 invariant, end to end: the sample speech streamed through the daemon (WebSocket
 // ingest, as fast as it takes it) gives exactly the frames of the offline tool on the same file
-// with the same source and options: `behave generate --smoothing causal` for the bundled model,
-// `behave rules --smoothing causal` for the rules teacher. Both run the same stream library, so
+// with the same source and options: `behave generate --smoothing causal --modes` for the bundled
+// model, `behave rules --smoothing causal --modes` for the rules teacher (the daemon's streams are
+// agents with the conversation layer: modes in every frame, idle behaviour in the silences). Both run the same stream library, so
 // every frame, the last ones included (the end padded with silence, protocols.md §1.3), is the
 // same message, number for number, and there are floor(n·30/16000) = 741 of them.
 void expect_streaming_equals_offline(const std::string& model, const std::vector<std::string>& offline_cmd) {
   const std::string dir = temp_dir("stream_offline");
   std::vector<std::string> args = offline_cmd;
-  for (const std::string a : {"--smoothing", "causal", "--format", "jsonl", "-q", "-o"}) args.push_back(a);
+  for (const std::string a : {"--smoothing", "causal", "--modes", "--format", "jsonl", "-q", "-o"}) args.push_back(a);
   args.push_back(dir + "/offline.jsonl");
   RunResult r = run_program("behave", args, 300);
   ASSERT_EQ(r.exit_code, 0) << r.err;

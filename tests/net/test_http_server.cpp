@@ -614,7 +614,7 @@ TEST(HttpServerWs, SubscriberDataGetsUnexpectedMessage) {
   EXPECT_EQ(parse(c.read())["type"], "hello");
   ASSERT_TRUE(c.send_text(R"({"type":"start"})"));
   const json e = expect_error(c, "unexpected_message");
-  EXPECT_EQ(e["message"], "subscribers do not send data");
+  EXPECT_EQ(e["message"], "subscribers send no data but {\"type\":\"style\"} messages");
   const std::uint8_t b[4] = {1, 2, 3, 4};
   ASSERT_TRUE(c.send_binary(b, 4));
   expect_error(c, "unexpected_message");

@@ -41,6 +41,7 @@
 #include "behave/core/behaviour_source.hpp"
 #include "behave/core/model.hpp"
 #include "behave/core/postprocess.hpp"
+#include "behave/core/style.hpp"
 #include "behave/net/greta_asap.hpp"
 #include "behave/net/greta_zmq.hpp"
 #include "behave/net/http_server.hpp"
@@ -1105,6 +1106,14 @@ std::map<std::string, Entry> build_registry() {
       "the push outputs follow that stream; auto follows the most recently started ingest stream");
   e2e("/shutdown/drain_s", 1.5, "ShutdownDrainKey",
       "SIGTERM with an open ingest stream: it gets drain_s to finish before it ends with reason shutdown");
+  // conversation.*
+  e2e("/conversation/enabled", false, "ConversationKeys", "frames carry no mode and no style; the hello no role");
+  e2e("/conversation/partner", "user", "ConversationKeys", "an agent stream whose start names no partner listens to this one");
+  e2e("/conversation/partner_streams", json::array({"user"}), "ConversationKeys",
+      "a stream of that id is a partner: hello role partner, no frames published");
+  for (const auto& f : core::style_fields())
+    e2e(std::string("/conversation/style/") + f.name, f.name == std::string("head") ? 0.5 : f.name == std::string("gaze") ? 1.5 : f.lo < 0 ? 0.5 : 0.25,
+        "ConversationKeys", "the agent's hello and first frame carry it in their style");
   e2e("/log/level", "warn", "ComputeServerAndOutputKeys", "no info lines on standard error");
   e2e("/log/target", "journal", "SourceTokenLogAndFollowedStreamKeys",
       "the log leaves standard error (whether the journal gets it needs journald, which this machine does not run)");

@@ -311,6 +311,10 @@ TEST(DaemonConfigRoundTrip, EveryValueChanged) {
       {"csv_out", {{"dir", "/var/lib/behave/csv"}, {"greta25", true}, {"openface", true}}},
       {"outputs", {{"source", "tts"}}},
       {"shutdown", {{"drain_s", 12.5}}},
+      {"conversation",
+       {{"enabled", false}, {"partner", "mic"}, {"partner_streams", {"mic", "caller"}},
+        {"style", {{"oac", 0.5}, {"spc", -0.5}, {"tmp", 0.25}, {"fld", 1}, {"pwr", -1}, {"rep", 0.75}, {"head", 0.5}, {"gaze", 2},
+                   {"eyebrows", 1.5}, {"mouth", 0}, {"blink", 0.25}}}}},
       {"log", {{"level", "debug"}, {"target", "journal"}}},
   };
   json full = changed;
@@ -467,6 +471,11 @@ TEST(DaemonConfigErrors, OutOfRange) {
   EXPECT_EQ(parse_error(with("/smoothing/blink/threshold", 5.5)), "behaved.json: smoothing.blink.threshold = 5.5: must be 0 to 5");
   EXPECT_EQ(parse_error(with("/shutdown/drain_s", -1)), "behaved.json: shutdown.drain_s = -1: must be 0 to 3600");
   EXPECT_EQ(parse_error(with("/shutdown/drain_s", 3601)), "behaved.json: shutdown.drain_s = 3601: must be 0 to 3600");
+  EXPECT_EQ(parse_error(with("/conversation/style/spc", 1.5)), "behaved.json: conversation.style.spc = 1.5: must be -1 to 1");
+  EXPECT_EQ(parse_error(with("/conversation/style/mouth", -0.5)), "behaved.json: conversation.style.mouth = -0.5: must be 0 to 2");
+  EXPECT_NE(parse_error(with("/conversation/partner", "a b")).find("conversation.partner = \"a b\""), std::string::npos);
+  EXPECT_NE(parse_error(with("/conversation/partner_streams", json::array({"mic", "mic"}))).find("listed twice"), std::string::npos);
+  EXPECT_NE(parse_error(with("/conversation/style/speed", 1)).find("unknown key"), std::string::npos);
   EXPECT_EQ(parse_error(with("/smoothing/head/cutoff_hz", 15)),
             "behaved.json: smoothing.head.cutoff_hz = 15: must be a number above 0 and below 15 (half the 30 fps frame rate)");
   EXPECT_CONTAINS(parse_error(with("/smoothing/gaze/min_cutoff_hz", 0)), "smoothing.gaze.min_cutoff_hz = 0: must be a number above 0");

@@ -174,9 +174,14 @@ void ConversationStage::agent_features(const std::vector<FeatureVec>& f) {
 void ConversationStage::source_frames(const std::vector<BehaviourFrame>& f) {
   for (const auto& x : f) impl_->source.push_back(x);
 }
-void ConversationStage::link_partner(std::int64_t offset) {
-  impl_->partner = true;
-  impl_->offset = offset;
+void ConversationStage::link_partner(std::int64_t offset, std::uint64_t first) {
+  Impl& m = *impl_;
+  m.partner = true;
+  m.ended = false;
+  m.offset = offset;
+  m.pvoice.clear();
+  m.pbase = m.pnext = first;
+  m.partner_vad = VoiceActivity{};
 }
 bool ConversationStage::has_partner() const { return impl_->partner; }
 std::int64_t ConversationStage::partner_offset() const { return impl_->offset; }

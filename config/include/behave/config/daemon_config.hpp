@@ -23,6 +23,7 @@
 #include <nlohmann/json.hpp>
 
 #include "behave/core/behaviour_source.hpp"
+#include "behave/core/conversation.hpp"
 #include "behave/core/json_reader.hpp"
 #include "behave/core/postprocess.hpp"
 #include "behave/core/schema.hpp"
@@ -134,6 +135,7 @@ struct DaemonConfig {
   CsvOutConfig csv_out;                   // csv_out.*
   OutputsConfig outputs;                  // outputs.*
   ShutdownConfig shutdown;                // shutdown.*
+  core::ConversationConfig conversation;  // conversation.*
   LogConfig log;                          // log.*
 
   bool uses_rules() const { return model == "rules"; }

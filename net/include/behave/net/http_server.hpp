@@ -80,6 +80,11 @@ struct IngestStart {
   unsigned channels = 1;                    // 1–8
   std::string stream_id;                    // [A-Za-z0-9_.-]{1,32}, default "ws-<session>"; never "auto"
   bool frames = true;                       // false: hello and end still come back, frames do not
+  // Conversation (core/conversation.hpp), checked by the daemon: "agent" or "partner" ("" = the
+  // configuration's), the partner stream's id, a partner's own face too, the style (a JSON object).
+  std::string role, partner;
+  bool publish = false;
+  std::string style_json;
 };
 
 // Implemented by the daemon; see the thread-safety rules above. Exceptions thrown by these methods
@@ -113,6 +118,15 @@ struct ServerHandler {
   // "idle" (no audio for ingest_idle_s), "disconnect" (socket closed or failed) or "shutdown"
   // (stop() found the stream still open). Called exactly once per accepted ingest_start.
   virtual void ingest_stop(std::uint64_t session, const std::string& reason) = 0;
+  // A {"type":"style", …} message: on an ingest connection (`session`, its stream unless the
+  // message names one) or a subscriber's (`stream` named, or the one it subscribed to). `json` is
+  // the whole message. Returns "" and the style in effect (JSON) in `reply`, or an error code and
+  // its message.
+  virtual std::string set_style(std::uint64_t session, const std::string& stream, const std::string& json, std::string& reply) {
+    (void)session, (void)stream, (void)json;
+    reply = "this server has no styles";
+    return "unknown_type";
+  }
 };
 
 class HttpServer {

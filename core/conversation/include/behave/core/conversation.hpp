@@ -23,6 +23,7 @@
 #include <deque>
 #include <functional>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "behave/core/behaviour.hpp"
@@ -68,6 +69,17 @@ struct ConversationOptions {
   Style style;
 };
 
+// The daemon's conversation section (behaved.json "conversation"): whether agent streams get
+// modes, which stream is every agent's partner when its start names none, which streams are
+// partners (their faces are not published), and the default style.
+struct ConversationConfig {
+  bool enabled = true;
+  std::string partner;                       // "" = none
+  std::vector<std::string> partner_streams;  // e.g. {"mic"}: the interlocutor's microphone
+  Style style;
+  bool operator==(const ConversationConfig&) const = default;
+};
+
 struct ConversationFrame {
   BehaviourFrame frame;
   Mode mode = Mode::speaking;
@@ -86,9 +98,11 @@ class ConversationStage {
   void agent_features(const std::vector<FeatureVec>& f);
   void source_frames(const std::vector<BehaviourFrame>& f);
   // The partner: from now on frame k waits for the partner's frame k + offset (none is needed
-  // for k + offset < 0: silence). Its feature frames in order from its frame 0; after
+  // for k + offset < 0: silence). Linking again (the partner restarted) starts its frames, its
+  // voice activity and its end over. Its feature frames in order from its frame 0; after
   // partner_ended() the frames it never sent read as silence.
-  void link_partner(std::int64_t offset_frames);
+  // `first`: the partner's first frame still to come (those before it are gone).
+  void link_partner(std::int64_t offset_frames, std::uint64_t first = 0);
   bool has_partner() const;
   std::int64_t partner_offset() const;
   void partner_features(const std::vector<FeatureVec>& f);
