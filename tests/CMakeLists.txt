@@ -89,7 +89,7 @@ behave_test(test_training
 target_include_directories(test_training PRIVATE ${CMAKE_SOURCE_DIR}/core/train/src)
 
 behave_test(test_cli
-  SOURCES cli/test_cli_features.cpp cli/test_cli_train.cpp cli/test_cli_evaluate.cpp
+  SOURCES cli/test_cli_features.cpp cli/test_cli_train.cpp cli/test_cli_evaluate.cpp cli/test_cli_dialogue.cpp
   LIBS behave::features nlohmann_json::nlohmann_json
   LABELS "cli")
 add_dependencies(test_cli behave)

@@ -189,6 +189,10 @@ TEST(ConversationE2E, AgentAndPartnerStreamsGiveTheOfflineDialogueFrames) {
   ASSERT_GT(onset, 0u);
   EXPECT_GE(first_listening / 30.0, onset / 16000.0 - 0.05);
   EXPECT_LE(first_listening / 30.0, onset / 16000.0 + 0.300) << "listening within 300 ms of the partner's onset";
+  // The bundled model's mouth does not follow the partner's voice: the listening mouth AUs stay
+  // in the neutral band (≤ 0.5) once the 300 ms crossfade is over.
+  for (std::size_t k = first_listening + 9; k < live.size() && live[k].value("mode", "") == "listening"; ++k)
+    for (int a : {7, 9, 10, 11, 12, 13, 14, 15}) EXPECT_LE(live[k]["au"][a].get<double>(), 0.5) << "frame " << k << " AU " << a;
   daemon.signal(SIGTERM);
   EXPECT_EQ(daemon.wait(), 0) << daemon.log();
   fs::remove_all(d.dir);
@@ -208,6 +212,56 @@ TEST(ConversationE2E, TheRulesTeacherGivesTheOfflineDialogueFramesFasterThanReal
   for (const auto& f : live) listening += f.value("mode", "") == "listening";
   EXPECT_GT(listening, live.size() / 4) << "the partner speaks about 10 of the 27 s";
   EXPECT_EQ(daemon.log().find("came too late"), std::string::npos) << daemon.log();
+  daemon.signal(SIGTERM);
+  EXPECT_EQ(daemon.wait(), 0) << daemon.log();
+  fs::remove_all(d.dir);
+}
+
+// The configured partner: the daemon's own audio source (here the partner's recording standing
+// in for the interlocutor's microphone, stream "mic") is conversation.partner and listed in
+// conversation.partner_streams; an agent stream that names no partner listens to it. Its face is
+// not published, and the agent's mouth stays closed while it listens.
+TEST(ConversationE2E, TheConfiguredPartnerIsTheDaemonsMicrophoneSource) {
+  const Dialogue d = dialogue(13.0);
+  const std::uint16_t http = free_port();
+  Daemon daemon(config(http, {{"source", {{"mode", "file"}, {"file", {{"path", d.partner_path}, {"loop", false}, {"paced", true}}}}},
+                              {"conversation", {{"partner", "mic"}, {"partner_streams", {"mic"}}}}}));
+  WsClient mic, agent;
+  ASSERT_TRUE(mic.connect(http, "/v1/frames?stream=mic"));
+  const json mh = json::parse(mic.read(5).value_or("{}"));
+  EXPECT_EQ(mh["stream"].value("role", ""), "partner") << mh.dump();
+  ASSERT_TRUE(agent.connect(http, "/v1/ingest?stream=agent"));
+  ASSERT_TRUE(agent.send_text(start_msg("agent").dump()));
+  const json ah = json::parse(agent.read(5).value_or("{}"));
+  EXPECT_EQ(ah["stream"].value("partner", ""), "mic") << ah.dump();
+  const auto t0 = std::chrono::steady_clock::now();
+  for (std::size_t i = 0; i < d.agent.size(); i += 320) {
+    const std::size_t k = std::min<std::size_t>(320, d.agent.size() - i);
+    send_pcm(agent, d.agent, i, k);
+    std::this_thread::sleep_until(t0 + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                           std::chrono::duration<double>((i + k) / 16000.0)));
+  }
+  ASSERT_TRUE(agent.send_text(R"({"type":"stop"})"));
+  std::vector<json> frames;
+  for (auto& m : read_until(agent, 30, [](const json& m) { return m["type"] == "end"; }))
+    if (m["type"] == "frame") frames.push_back(std::move(m));
+  ASSERT_EQ(frames.size(), 13u * 30u);
+  EXPECT_EQ(frames[3 * 30].value("mode", ""), "speaking");
+  EXPECT_EQ(frames[9 * 30].value("mode", ""), "listening");
+  std::size_t listening = 0;
+  for (std::size_t k = 9; k < frames.size(); ++k) {
+    bool settled = true;
+    for (std::size_t j = k - 9; j <= k; ++j) settled = settled && frames[j].value("mode", "") == "listening";
+    if (!settled) continue;
+    ++listening;
+    // AU10, AU14, AU15, AU17, AU20, AU23, AU25, AU26: in the neutral band (≤ 0.5) while listening.
+    for (int a : {7, 9, 10, 11, 12, 13, 14, 15}) EXPECT_LE(frames[k]["au"][a].get<double>(), 0.5) << "frame " << k << " AU " << a;
+  }
+  EXPECT_GT(listening, 90u);
+  // The partner's face was never published: its subscriber got the hello and nothing more.
+  const auto more = read_until(mic, 0.5, [](const json&) { return false; });
+  for (const auto& m : more) EXPECT_NE(m["type"], "frame");
+  EXPECT_NE(daemon.log().find("stream agent epoch 1: listens to partner mic"), std::string::npos) << daemon.log();
   daemon.signal(SIGTERM);
   EXPECT_EQ(daemon.wait(), 0) << daemon.log();
   fs::remove_all(d.dir);
