@@ -13,7 +13,7 @@ set(BEHAVE_FUZZ_SMOKE_S 10 CACHE STRING "Seconds of fuzzing per target in the fu
 
 set(_fuzz_targets ws_control pcm udp http_target authorization config manifest selftest corpus_json openface_csv
                   audio_file)
-set(_libs_ws_control behave::net)
+set(_libs_ws_control behave::net behave::conversation)
 set(_libs_pcm behave::net)
 set(_libs_udp behave::net)
 set(_libs_http_target behave::net)
