@@ -183,6 +183,7 @@ std::string Outputs::ingest_start(std::uint64_t session, const net::IngestStart&
   req.role = st.role;
   req.partner = st.partner;
   req.publish = st.publish;
+  req.continuous = st.continuous;
   if (!st.style_json.empty()) {
     try {
       req.style = core::style_from_json(nlohmann::json::parse(st.style_json), cfg_.conversation.style, "style");

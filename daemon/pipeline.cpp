@@ -60,6 +60,7 @@ struct Pipeline::Stream {
   bool computed_all = false;         // every frame computed (and handed to computed())
   bool release_now = false;          // shutdown or restart: release what waits without waiting
   std::uint64_t released = 0, late = 0, dropped = 0;
+  std::uint64_t filled = 0;          // samples of silence a continuous stream got
   std::atomic<bool> busy{false}, ended{false};
   // A restart of an id whose previous epoch still computes: this epoch takes audio at once but
   // waits, unprocessed and without its hello, until `after` has sent its end (emit_end).
@@ -82,8 +83,12 @@ struct Pipeline::Stream {
   core::Style style;
   std::optional<core::Style> pending_style;
 
+  // A continuous stream's frames leave fill_after_s later: audio that comes after a filled gap
+  // lands up to that much behind the clock and must still be on time.
+  double extra_latency_s = 0;
   Clock::time_point due(std::uint64_t seq, double latency_s) const {
-    return *anchor + std::chrono::duration_cast<Clock::duration>(Seconds((static_cast<double>(seq) + 0.5) / core::kFps + latency_s));
+    return *anchor + std::chrono::duration_cast<Clock::duration>(
+                         Seconds((static_cast<double>(seq) + 0.5) / core::kFps + latency_s + extra_latency_s));
   }
 };
 
@@ -194,7 +199,7 @@ std::string Pipeline::hello_json(const StreamInfo& s, bool active) const {
   core::HelloInfo h;
   h.daemon = opt_.daemon;
   h.model = source_.name();
-  h.latency_s = latency_s_;
+  h.latency_s = latency_s_ + (s.continuous ? opt_.fill_after_s : 0.0);
   h.stream_id = s.id;
   h.epoch = active ? s.epoch : 0;
   h.active = active;
@@ -247,7 +252,7 @@ Pipeline::StreamPtr Pipeline::open(const std::string& id, const std::string& sou
       s->chain = std::make_unique<core::Stream>(features_only_, fo, rate);
     } else {
       core::StreamOptions so = opt_.stream;
-      so.tap_features = role == "agent";
+      so.tap_features = !role.empty();  // an agent's voice for its modes, a partner's for its agents
       s->chain = std::make_unique<core::Stream>(source_, so, rate);
     }
   } catch (const std::invalid_argument& e) {
@@ -272,6 +277,11 @@ Pipeline::StreamPtr Pipeline::open(const std::string& id, const std::string& sou
         previous = o;  // the latest (streams_ is in opening order)
       }
     s->info = {id, next_epoch(id), source, rate, is_ingest, role, partner, publish};
+    s->info.continuous = req.continuous && role == "agent";
+    if (s->info.continuous) {
+      s->anchor = Clock::now();  // the face lives from the start
+      s->extra_latency_s = opt_.fill_after_s;
+    }
     if (role == "agent") {
       core::ConversationOptions co;
       co.seed = opt_.conversation_seed;
@@ -487,6 +497,17 @@ void Pipeline::process(Stream& s, std::vector<std::pair<Stream*, std::uint64_t>>
   bool closing;
   {
     std::lock_guard<std::mutex> l(s.mu);
+    // A continuous agent the client sends nothing to: silence up to the clock, less the fill's
+    // own delay, so that audio that comes later follows at once.
+    if (s.info.continuous && !s.closing && s.anchor) {
+      const double behind = Seconds(Clock::now() - *s.anchor).count() - static_cast<double>(s.samples_in) / s.info.sample_rate;
+      if (behind > opt_.fill_after_s && s.input.empty()) {
+        const auto n = static_cast<std::size_t>((behind - 0.5 * opt_.fill_after_s) * s.info.sample_rate);
+        s.input.insert(s.input.end(), n, 0.0f);
+        s.samples_in += n;
+        s.filled += n;
+      }
+    }
     in.swap(s.input);
     closing = s.closing;
   }

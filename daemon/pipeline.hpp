@@ -53,6 +53,7 @@ struct StreamInfo {
   std::string partner;  // an agent's partner stream id, "" = none
   bool publish = true;  // false: its frames go to no sink (a partner)
   std::string style;    // an agent's style at its start (style.hpp JSON), for its hello
+  bool continuous = false;
 };
 
 // What a source asks of a new stream beyond its id (a WebSocket start's role, partner, style).
@@ -61,6 +62,9 @@ struct StreamRequest {
   std::string partner;  // "" = conversation.partner
   bool publish = false;  // a partner's own face too
   std::optional<core::Style> style;  // "" = conversation.style
+  // An agent whose audio the daemon fills with silence while none comes (its clock starts at
+  // open), so that its face listens and idles between utterances.
+  bool continuous = false;
 };
 
 // A computed frame and its JSON (protocols.md §2.2), serialised once for every sink.
@@ -103,6 +107,8 @@ struct PipelineOptions {
   // How long before its release time a frame stops waiting for its partner's voice (then read as
   // silence, counted in behave_partner_frames_missing_total).
   double partner_wait_margin_s = 0.06;
+  // A continuous stream's audio is filled with silence once it lags the clock by this much.
+  double fill_after_s = 0.25;
 };
 
 class Pipeline {

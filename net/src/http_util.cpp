@@ -279,7 +279,7 @@ IngestText parse_ingest_text(std::string_view text, std::uint64_t session, const
   IngestStart& s = r.start;
   for (const auto& [key, val] : j.items()) {
     if (key != "type" && key != "sample_rate" && key != "format" && key != "channels" && key != "stream" &&
-        key != "frames" && key != "role" && key != "partner" && key != "publish" && key != "style") {
+        key != "frames" && key != "role" && key != "partner" && key != "publish" && key != "style" && key != "continuous") {
       r.error = "unknown field \"" + key.substr(0, 40) + "\"";
       return r;
     }
@@ -383,6 +383,17 @@ IngestText parse_ingest_text(std::string_view text, std::uint64_t session, const
       return r;
     }
     s.style_json = sy->dump();
+  }
+  if (const auto co = j.find("continuous"); co != j.end()) {
+    if (!co->is_boolean()) {
+      r.error = "continuous must be true or false, got " + short_dump(*co);
+      return r;
+    }
+    if (s.role == "partner" && co->get<bool>()) {
+      r.error = "continuous: only an agent's face lives between utterances (role is \"partner\")";
+      return r;
+    }
+    s.continuous = co->get<bool>();
   }
   r.start_ok = true;
   return r;

@@ -56,7 +56,7 @@ void IngestSession::on_message(bool text, const std::uint8_t* p, std::size_t n) 
 void IngestSession::on_housekeeping(Clock::time_point now) {
   if (close_queued()) return;
   const auto& o = ctx_.opt;
-  if (stream_open_ && !reading_paused() && now - last_audio_ > secs(o.ingest_idle_s)) {
+  if (stream_open_ && !st_.continuous && !reading_paused() && now - last_audio_ > secs(o.ingest_idle_s)) {
     ctx_.log->info("ws {}: stream {} idle for ws.ingest_idle_s, ending it", id_, st_.stream_id);
     end_stream("idle");
   } else if (!stream_open_ && now - no_stream_since_ > secs(o.no_stream_close_s)) {

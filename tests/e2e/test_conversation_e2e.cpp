@@ -267,6 +267,63 @@ TEST(ConversationE2E, TheConfiguredPartnerIsTheDaemonsMicrophoneSource) {
   fs::remove_all(d.dir);
 }
 
+// A TTS agent between utterances: "continuous" keeps its face alive (the daemon fills its audio
+// with silence, ws.ingest_idle_s does not end it) so it listens while the partner speaks; a
+// partner that asks ("publish") gets a face of its own too.
+TEST(ConversationE2E, AContinuousAgentListensBetweenUtterancesAndAPartnerThatAsksIsPublished) {
+  const std::uint16_t http = free_port();
+  Daemon daemon(config(http, {{"ws", {{"ingest_idle_s", 2.0}}}}));  // the agent is silent twice as long
+  const auto speech = behave::features::load_audio(std::string(BEHAVE_SOURCE_DIR) + "/models/samples/libri_sense_and_sensibility.wav");
+  WsClient user, agent, user_face;
+  ASSERT_TRUE(user.connect(http, "/v1/ingest?stream=user"));
+  ASSERT_TRUE(user.send_text(start_msg("user", {{"role", "partner"}, {"publish", true}}).dump()));
+  const json user_hello = json::parse(user.read(5).value_or("{}"));
+  ASSERT_EQ(user_hello.value("type", ""), "hello");
+  ASSERT_TRUE(user_face.connect(http, "/v1/frames?stream=user"));
+  ASSERT_TRUE(agent.connect(http, "/v1/ingest?stream=agent"));
+  ASSERT_TRUE(agent.send_text(start_msg("agent", {{"partner", "user"}, {"continuous", true}}).dump()));
+  const json hello = json::parse(agent.read(5).value_or("{}"));
+  ASSERT_EQ(hello.value("type", ""), "hello") << hello.dump();
+  EXPECT_NEAR(hello.value("latency_s", 0.0), user_hello.value("latency_s", 0.0) + 0.25, 0.0015) << "D + the fill's 250 ms";
+  const auto t0 = std::chrono::steady_clock::now();
+  auto at = [&](double s) {
+    std::this_thread::sleep_until(t0 + std::chrono::duration_cast<std::chrono::steady_clock::duration>(std::chrono::duration<double>(s)));
+  };
+  // The agent says 1 s, then nothing for 4 s; the partner speaks from 1.5 s to 4.5 s.
+  for (std::size_t i = 0; i < 16000; i += 320) {
+    send_pcm(agent, speech, i, 320);
+    at((i + 320) / 16000.0);
+  }
+  at(1.5);
+  for (std::size_t i = 0; i < 48000; i += 320) {
+    send_pcm(user, speech, 16000 + i, 320);
+    at(1.5 + (i + 320) / 16000.0);
+  }
+  ASSERT_TRUE(user.send_text(R"({"type":"stop"})"));
+  at(5.0);
+  ASSERT_TRUE(agent.send_text(R"({"type":"stop"})"));
+  std::vector<json> frames;
+  std::string reason;
+  for (auto& m : read_until(agent, 20, [](const json& m) { return m["type"] == "end"; })) {
+    if (m["type"] == "frame") frames.push_back(m);
+    if (m["type"] == "end") reason = m.value("reason", "");
+  }
+  EXPECT_EQ(reason, "stop") << "not ended as idle: a continuous stream lives without audio";
+  // Frames for the whole 5 s (the silence filled up to the clock, less at most 250 ms).
+  EXPECT_GE(frames.size(), static_cast<std::size_t>(4.6 * 30));
+  EXPECT_LE(frames.size(), static_cast<std::size_t>(5.1 * 30));
+  std::size_t listening = 0;
+  for (std::size_t k = static_cast<std::size_t>(2.0 * 30); k < std::min<std::size_t>(frames.size(), 4 * 30); ++k)
+    listening += frames[k].value("mode", "") == "listening";
+  EXPECT_GT(listening, 50u) << "the agent listens while the partner speaks between its utterances\n" << daemon.log();
+  // The partner's own face.
+  std::size_t partner_frames = 0;
+  for (auto& m : read_until(user_face, 10, [](const json& m) { return m["type"] == "end"; })) partner_frames += m["type"] == "frame";
+  EXPECT_EQ(partner_frames, 90u) << "3 s of the partner's speech";
+  daemon.signal(SIGTERM);
+  EXPECT_EQ(daemon.wait(), 0) << daemon.log();
+}
+
 json expect_error(WsClient& ws, const std::string& code) {
   for (auto m = ws.read(5); m; m = ws.read(5)) {
     const json j = json::parse(*m);
@@ -387,7 +444,9 @@ TEST(ConversationE2E, BadConversationFieldsAtStartAreRefused) {
            {{{"publish", true}}, "only a partner stream"},
            {{{"role", "partner"}, {"style", {{"spc", 0}}}}, "a partner stream has no face to style"},
            {{{"style", 3}}, "style must be an object"},
-           {{{"style", {{"fld", -2}}}}, "style.fld = -2"}}) {
+           {{{"style", {{"fld", -2}}}}, "style.fld = -2"},
+           {{{"continuous", 1}}, "continuous must be true or false"},
+           {{{"role", "partner"}, {"continuous", true}}, "only an agent's face lives between utterances"}}) {
     ASSERT_TRUE(ws.send_text(start_msg("me", extra).dump()));
     const json e = expect_error(ws, "bad_start");
     EXPECT_NE(e.value("message", "").find(want), std::string::npos) << e.dump();

@@ -85,6 +85,9 @@ struct IngestStart {
   std::string role, partner;
   bool publish = false;
   std::string style_json;
+  // An agent whose face lives between its utterances: the daemon fills its audio with silence
+  // while the client sends none, and ws.ingest_idle_s does not end it (the pings keep it).
+  bool continuous = false;
 };
 
 // Implemented by the daemon; see the thread-safety rules above. Exceptions thrown by these methods
