@@ -3,6 +3,12 @@ target_link_libraries(bench_features PRIVATE behave::features benchmark::benchma
 target_compile_definitions(bench_features PRIVATE
   BEHAVE_SAMPLE_WAV="${CMAKE_SOURCE_DIR}/models/samples/libri_sense_and_sensibility.wav")
 
+# The conversation layer per frame (modes, the listener's rules, the style), one thread.
+add_executable(bench_conversation bench_conversation.cpp)
+target_link_libraries(bench_conversation PRIVATE behave::conversation behave::rules behave::features benchmark::benchmark)
+target_compile_definitions(bench_conversation PRIVATE
+  BEHAVE_SAMPLE_WAV="${CMAKE_SOURCE_DIR}/models/samples/libri_sense_and_sensibility.wav")
+
 # One 120-frame window through the paper-size AED generator (model.md §2), one thread.
 add_executable(bench_model bench_model.cpp)
 target_link_libraries(bench_model PRIVATE behave::infer_torch benchmark::benchmark)
