@@ -99,7 +99,6 @@ constexpr double kOrientP = 0.7;
 // listener's smaller vertical one chosen), N(0, 2°) around an aversion.
 constexpr double kAvertMedianDeg = 9.0, kAvertMinDeg = 7.0, kAvertMaxDeg = 16.0;
 constexpr double kRefixMedianS = 0.5, kRefixXDeg = 1.5, kRefixYDeg = 2.0, kRefixAvertDeg = 2.0;
-constexpr double kSaccadeBaseS = 0.021, kSaccadePerDegS = 0.0022;  // main sequence (rules.cpp)
 constexpr double kFixDriftDeg = 0.3, kFixDriftT1S = 0.4, kFixDriftT2S = 0.05;
 constexpr double kGazeMaxRad = 0.6;
 constexpr double kGazeBlinkMinDeg = 8.0, kGazeBlinkP = 0.2;  // Evinger et al. 1994 (rules.cpp)
@@ -112,7 +111,6 @@ constexpr double kGazeBlinkMinDeg = 8.0, kGazeBlinkP = 0.2;  // Evinger et al. 1
 // in [1.1, 3.2], 6 % long (hold 0.15-0.5 s).
 constexpr double kBlinkPerMin = 24.0, kBlinkRefractoryS = 0.5, kBlinkMinGapS = 0.35;
 constexpr int kBlinkGammaShape = 3;
-constexpr double kBlinkPeakMedian = 1.7, kLongBlinkP = 0.06;
 constexpr double kLidPerRadDown = 3.0;  // Becker & Fuchs 1988 (rules.cpp)
 
 // ---- AU levels -----------------------------------------------------------------------------------------
@@ -185,7 +183,7 @@ struct ListenerRules::Impl {
   // Gaze.
   bool averted = false;
   double episode_until = 0, next_refix = 0, avert_cx = 0, avert_cy = 0;
-  double tgt_x = 0, tgt_y = 0, sac_t0 = -kInf, sac_dur = 0.03, sac_x0 = 0, sac_y0 = 0;
+  Saccade saccade;
   double head_gaze_x = 0, head_gaze_y = 0;
   int side_pref = 1;
 
@@ -329,21 +327,11 @@ void ListenerRules::Impl::backchannel(Mode mode, const EventStyle& st) {
 }
 
 void ListenerRules::Impl::start_saccade(double x, double y) {
-  const double x0 = gaze_pos(true), y0 = gaze_pos(false);
-  const double amp_deg = std::hypot(x - x0, y - y0) / kDeg;
-  sac_x0 = x0;
-  sac_y0 = y0;
-  sac_t0 = t + rng_gaze.uniform(0.0, dt);
-  sac_dur = kSaccadeBaseS + kSaccadePerDegS * amp_deg;
-  tgt_x = x;
-  tgt_y = y;
+  const double amp_deg = saccade.start(t, dt, x, y, rng_gaze);
   if (amp_deg >= kGazeBlinkMinDeg && rng_gaze.chance(kGazeBlinkP)) schedule_blink(t);
 }
 
-double ListenerRules::Impl::gaze_pos(bool x_axis) const {
-  const double s = minimum_jerk((t - sac_t0) / sac_dur);
-  return x_axis ? sac_x0 + (tgt_x - sac_x0) * s : sac_y0 + (tgt_y - sac_y0) * s;
-}
+double ListenerRules::Impl::gaze_pos(bool x_axis) const { return saccade.pos(t, x_axis); }
 
 void ListenerRules::Impl::gaze(Mode mode, const EventStyle& st) {
   Rng& g = rng_gaze;
@@ -394,19 +382,10 @@ void ListenerRules::Impl::schedule_blink(double at) {
 }
 
 void ListenerRules::Impl::start_blink() {
-  Bump b;
-  b.t0 = t + rng_blink.uniform(0.0, dt);
-  b.rise = rng_blink.uniform(0.07, 0.12);
-  b.fall = rng_blink.uniform(0.14, 0.26);
-  b.hold = rng_blink.chance(kLongBlinkP) ? rng_blink.uniform(0.15, 0.5) : 0.0;
-  b.amp = clampd(rng_blink.lognormal(kBlinkPeakMedian, 0.3), 1.1, 3.2);
-  blinks.push_back(b);
+  blinks.push_back(blink_bump(t, dt, rng_blink));
   last_blink_t = t;
   blink_clock = 0;
-  const double mean_gamma = std::max(60.0 / kBlinkPerMin - kBlinkRefractoryS, 0.05);
-  double gsum = 0;
-  for (int i = 0; i < kBlinkGammaShape; ++i) gsum -= std::log(rng_blink.uniform());
-  blink_target = mean_gamma / kBlinkGammaShape * gsum;
+  blink_target = gamma_interval(std::max(60.0 / kBlinkPerMin - kBlinkRefractoryS, 0.05), kBlinkGammaShape, rng_blink);
 }
 
 BehaviourVec ListenerRules::Impl::step(Mode mode, const PartnerVoice& p, const EventStyle& st) {

@@ -216,8 +216,7 @@ constexpr double kPauseClockSpeed = 1.6;
 // of 0.15–0.5 s (long blinks / lowered lids, BS: 6 % of runs are 0.5–1 s). At threshold 1.0 this
 // gives runs of median ~0.13 s (BS pooled 0.133 s) and AU45 velocity std ~5.5/s (BS pooled 4.47,
 // G-MODIFF 6.10); ~25–28 blinks/min ≥ 0.1 s on read speech.
-constexpr double kBlinkPeakMedian = 1.7;
-constexpr double kLongBlinkP = 0.06;
+// (kBlinkPeakMedian, kLongBlinkP: rules_kit::blink_bump.)
 // Lid baseline: a small rectified process (AU45 away from blinks: BS pooled p50 0.00) plus
 // the lid following downward gaze (Becker & Fuchs 1988), kLidPerRadDown per radian of gaze_y > 0.
 constexpr double kLidPerRadDown = 3.0;
@@ -326,7 +325,7 @@ constexpr double kAvertAmpMedianDeg = 8.0;
 constexpr double kSidePreferenceP = 0.65;
 constexpr double kRefixationMedianS = 0.5;
 constexpr double kRefixMutualXDeg = 1.8, kRefixMutualYDeg = 3.0, kRefixAvertDeg = 2.0;
-constexpr double kSaccadeBaseS = 0.021, kSaccadePerDegS = 0.0022;
+// (kSaccadeBaseS 21 ms, kSaccadePerDegS 2.2 ms/deg: rules_kit::Saccade.)
 constexpr double kFixDriftDeg = 0.3, kFixDriftT1S = 0.4, kFixDriftT2S = 0.05;
 constexpr double kGazeMaxRad = 0.6;  // |gaze angle| limit (~34°; BS p5–p95 within ±0.33 rad)
 
@@ -410,9 +409,8 @@ struct RulesStreamer::Impl {
   bool averted = false;
   double mutual_since = 0, avert_until = kInf, next_refix = 0;
   double pending_avert_t = kInf, pending_return_t = kInf;
-  double tgt_x = 0, tgt_y = 0;       // current fixation target (rad)
   double avert_cx = 0, avert_cy = 0; // centre of the current aversion
-  double sac_t0 = -kInf, sac_dur = 0.03, sac_x0 = 0, sac_y0 = 0;
+  Saccade saccade;                   // towards the current fixation target (rad)
   int side_pref = 1;
   Smooth2 fix_drift[2];
 
@@ -498,23 +496,13 @@ void RulesStreamer::Impl::ingest(double l, double f) {
 }
 
 void RulesStreamer::Impl::start_blink(double t) {
-  Bump b;
-  b.t0 = t + rng_blink.uniform(0.0, dt);  // sub-frame onset
-  b.rise = rng_blink.uniform(0.07, 0.12);
-  b.fall = rng_blink.uniform(0.14, 0.26);
-  b.hold = rng_blink.chance(kLongBlinkP) ? rng_blink.uniform(0.15, 0.5) : 0.0;
-  b.amp = clampd(rng_blink.lognormal(kBlinkPeakMedian, 0.3), 1.1, 3.2);
-  blinks.push_back(b);
+  blinks.push_back(blink_bump(t, dt, rng_blink));
   last_blink_t = t;
   blink_clock = 0;
   // Next spontaneous interval: Gamma(2, θ), mean = 60/rate − refractory (speaking clock).
   const double rate = o.blink_rate_per_min / 60.0;
   if (rate > 0) {
-    const double mean_gamma = std::max(1.0 / rate - kBlinkRefractoryS, 0.05);
-    const double theta = mean_gamma / kBlinkGammaShape;
-    double g = 0;
-    for (int k = 0; k < kBlinkGammaShape; ++k) g -= std::log(rng_blink.uniform());
-    blink_target = theta * g;
+    blink_target = gamma_interval(std::max(1.0 / rate - kBlinkRefractoryS, 0.05), kBlinkGammaShape, rng_blink);
   } else {
     blink_target = kInf;
   }
@@ -525,21 +513,11 @@ void RulesStreamer::Impl::schedule_blink(double t) {
 }
 
 void RulesStreamer::Impl::start_saccade(double t, double x, double y) {
-  const double x0 = gaze_pos(t, true), y0 = gaze_pos(t, false);
-  const double amp_deg = std::hypot(x - x0, y - y0) / kDeg;
-  sac_x0 = x0;
-  sac_y0 = y0;
-  sac_t0 = t + rng_gaze.uniform(0.0, dt);
-  sac_dur = kSaccadeBaseS + kSaccadePerDegS * amp_deg;
-  tgt_x = x;
-  tgt_y = y;
+  const double amp_deg = saccade.start(t, dt, x, y, rng_gaze);
   if (amp_deg >= kGazeBlinkMinDeg && rng_gaze.chance(kGazeBlinkP)) schedule_blink(t);
 }
 
-double RulesStreamer::Impl::gaze_pos(double t, bool x_axis) const {
-  const double s = minimum_jerk((t - sac_t0) / sac_dur);
-  return x_axis ? sac_x0 + (tgt_x - sac_x0) * s : sac_y0 + (tgt_y - sac_y0) * s;
-}
+double RulesStreamer::Impl::gaze_pos(double t, bool x_axis) const { return saccade.pos(t, x_axis); }
 
 void RulesStreamer::Impl::gaze_step(double t, bool utter_start, bool pause_onset) {
   Rng& g = rng_gaze;

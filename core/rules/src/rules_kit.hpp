@@ -124,6 +124,50 @@ inline double minimum_jerk(double s) {
 }
 
 
+// ---- Shared motion primitives of the rule generators ----------------------------------------------
+// A saccade (main sequence: Bahill et al. 1975; Carpenter 1988, duration 21 ms + 2.2 ms/deg) with
+// a minimum-jerk profile, from where the eyes are to (x, y), rad, starting within the frame at t.
+struct Saccade {
+  static constexpr double kBaseS = 0.021, kPerDegS = 0.0022;
+  double t0 = -kInf, dur = 0.03, x0 = 0, y0 = 0, tx = 0, ty = 0;
+  double pos(double t, bool x_axis) const {
+    const double s = minimum_jerk((t - t0) / dur);
+    return x_axis ? x0 + (tx - x0) * s : y0 + (ty - y0) * s;
+  }
+  // Returns the amplitude in degrees.
+  double start(double t, double dt, double x, double y, Rng& r) {
+    const double px = pos(t, true), py = pos(t, false);
+    const double amp_deg = std::hypot(x - px, y - py) / kDeg;
+    x0 = px;
+    y0 = py;
+    t0 = t + r.uniform(0.0, dt);
+    dur = kBaseS + kPerDegS * amp_deg;
+    tx = x;
+    ty = y;
+    return amp_deg;
+  }
+};
+
+// The teacher's blink (rules.cpp, "Blink shape"): raised-cosine closing 0.07-0.12 s, opening
+// 0.14-0.26 s, peak 1.7 × lognormal(0, 0.3) in [1.1, 3.2], 6 % long (a hold of 0.15-0.5 s),
+// starting within the frame at t.
+constexpr double kLongBlinkP = 0.06, kBlinkPeakMedian = 1.7;
+inline Bump blink_bump(double t, double dt, Rng& r) {
+  Bump b;
+  b.t0 = t + r.uniform(0.0, dt);  // sub-frame onset
+  b.rise = r.uniform(0.07, 0.12);
+  b.fall = r.uniform(0.14, 0.26);
+  b.hold = r.chance(kLongBlinkP) ? r.uniform(0.15, 0.5) : 0.0;
+  b.amp = clampd(r.lognormal(kBlinkPeakMedian, 0.3), 1.1, 3.2);
+  return b;
+}
+// A Gamma(shape, mean/shape) interval (a renewal clock's next blink).
+inline double gamma_interval(double mean, int shape, Rng& r) {
+  double g = 0;
+  for (int k = 0; k < shape; ++k) g -= std::log(r.uniform());
+  return mean / shape * g;
+}
+
 // The six gaze vector components and the two angles of `out` from the gaze angles (gx, gy), rad.
 inline void set_gaze(BehaviourVec& out, double gx, double gy) {
   using namespace ch;
