@@ -275,7 +275,8 @@ void Outputs::hello(const StreamInfo& s, const std::string& json) {
     active_.emplace_back(s.id, s.is_ingest);
   }
   if (csv_ && s.publish) csv_->hello(s.id, s.epoch, s.role == "agent");
-  if (server_) server_->stream_hello(s.id, json, s.is_ingest);
+  // "auto" subscribers follow the newest ingest stream with a face: not a partner's.
+  if (server_) server_->stream_hello(s.id, json, s.is_ingest && s.publish);
   if (udp_out_ && s.publish) udp_out_->hello(s.id, s.epoch, json);
 }
 

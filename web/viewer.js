@@ -31,6 +31,37 @@
   const BACKOFF_S = [0.5, 1, 2, 4, 5];
   const AUDIO_LEAD_S = 0.2;        // frames buffered ahead of the audio clock when voice starts
   const STORAGE_KEY = 'behave.viewer.channels';
+  // The style of an agent stream (protocols: {"type":"style"}): Greta's expressivity parameters and
+  // the gains of the generated motion. `def` is the neutral value the Reset button sends.
+  const STYLE_FIELDS = [
+    { k: 'oac', group: 'expr', name: 'Activation', min: -1, max: 1, def: 0,
+      tip: 'OAC, overall activation: how much and how often movements occur (< 0 fewer, > 0 more).' },
+    { k: 'spc', group: 'expr', name: 'Spatial', min: -1, max: 1, def: 0,
+      tip: 'SPC, spatial extent: the amplitude of movements around the neutral pose (× 2^spc).' },
+    { k: 'tmp', group: 'expr', name: 'Temporal', min: -1, max: 1, def: 0,
+      tip: 'TMP, temporal extent: the speed of movements (< 0 slower, > 0 quicker).' },
+    { k: 'fld', group: 'expr', name: 'Fluidity', min: -1, max: 1, def: 0,
+      tip: 'FLD, fluidity: > 0 smoother movements (less jerk), < 0 jerkier.' },
+    { k: 'pwr', group: 'expr', name: 'Power', min: -1, max: 1, def: 0,
+      tip: 'PWR, power: > 0 sharper peaks, < 0 softer ones.' },
+    { k: 'rep', group: 'expr', name: 'Repetition', min: -1, max: 1, def: 0,
+      tip: 'REP, repetition: how often a back-channel nod repeats.' },
+    { k: 'head', group: 'gain', name: 'Head', min: 0, max: 2, def: 1,
+      tip: 'Gain of the head rotation (0 = still, facing the partner; 1 = as generated).' },
+    { k: 'gaze', group: 'gain', name: 'Gaze', min: 0, max: 2, def: 1,
+      tip: 'Gain of the gaze (0 = on the partner; 1 = as generated).' },
+    { k: 'eyebrows', group: 'gain', name: 'Eyebrows', min: 0, max: 2, def: 1,
+      tip: 'Gain of the brow action units AU01, AU02, AU04 (0 = still brows; 1 = as generated).' },
+    { k: 'mouth', group: 'gain', name: 'Mouth', min: 0, max: 2, def: 1,
+      tip: 'Gain of the mouth action units AU10–AU26 (0 = a closed, neutral mouth; 1 = as generated).' },
+    { k: 'blink', group: 'gain', name: 'Blink rate', min: 0, max: 2, def: 1,
+      tip: 'Gain of the blink rate (0 = no blinks; 1 = as generated; 2 = twice as often).' },
+  ];
+  const STYLE_STEP = 0.05;
+  const STYLE_SEND_MS = 100;       // at most ~10 style messages per second while a slider moves
+  const STYLE_QUIET_S = 1.2;       // after our last style message, beyond the latency: frames' styles may be older
+  const STYLE_ERRORS = new Set(['bad_style', 'not_agent', 'not_found', 'internal', 'unexpected_message', 'bad_json']);
+  const MODES = { speaking: 'speaking', listening: 'listening', idle: 'idle' };
   const PALETTE_LIGHT = ['#2f6feb', '#cf222e', '#1a7f37', '#8250df', '#9a6700', '#0a7d8c', '#c2185b', '#57606a'];
   const PALETTE_DARK = ['#6ea0ff', '#ff7b72', '#4ac26b', '#c297ff', '#d4a72c', '#39c5cf', '#f778ba', '#9aa3ad'];
 
@@ -103,6 +134,9 @@
     audio: { state: 'none', why: '', el: null, url: '', base: 0, lastCT: 0, resyncs: 0, settleAt: 0 },
     noticeTimer: 0,
     theme: null,
+    mode: '',
+    style: null,              // the style in effect (all fields), from the hello, frames and acks
+    styleUi: { pending: {}, queue: [], lastSend: 0, timer: 0, held: '', lastInput: { k: '', x: NaN }, quietUntil: 0, skipped: false, error: '' },
   };
 
   function loadSelection() {
@@ -126,6 +160,7 @@
     S.connected = on;
     document.body.dataset.connected = on ? 'true' : 'false';
     updateAudioUi();
+    updateStyleUi();
   }
   function notice(text) {
     setText('notice', text);
@@ -252,6 +287,9 @@
   function onDisconnected(ev) {
     audioReset();
     S.hello = null;
+    setMode('');
+    styleForgetRequests();
+    updateStyleUi();
     let why = S.closeReason;
     if (!why) {
       if (ev.code === 1001) why = 'the daemon is stopping';
@@ -294,8 +332,10 @@
       case 'hello': return onHello(m);
       case 'frame': return onFrame(m);
       case 'end': return onEnd(m);
+      case 'style': return onStyleAck(m);
       case 'error':
         if (m.code === 'shutdown') S.closeReason = 'the daemon is stopping';
+        else if (S.styleUi.queue.length && STYLE_ERRORS.has(m.code)) onStyleError(m);
         else notice('daemon: ' + (m.code || 'error') + (m.message ? ': ' + m.message : ''));
         return undefined;
       default: return undefined;
@@ -320,6 +360,7 @@
       showNeutral();
       if (S.audio.state === 'playing' || S.audio.state === 'starting') audioStop('the stream restarted; press play again');
       if (prev && prev.id !== st.id) audioReset();
+      setMode('');
     }
     const id = String(st.id || '');
     if (id && !S.seen.has(id)) {
@@ -344,6 +385,7 @@
       $('face-overlay').hidden = true;
     }
     updateAudioUi();
+    onStyleHello(m, restarted || !prev || prev.id !== st.id);
     S.dirty = true;
   }
 
@@ -355,7 +397,10 @@
     setState('waiting', 'stream ' + m.stream + ' ended (' + reason + ', ' + m.frames + ' frames): waiting for the next start');
     $('face-overlay').hidden = false;
     setText('face-overlay', 'stream ended (' + reason + ')');
+    setMode('');
+    styleForgetRequests();
     updateAudioUi();
+    updateStyleUi();
   }
 
   function onFrame(m) {
@@ -392,11 +437,13 @@
       const arr = Array.isArray(m[g.group]) ? m[g.group] : [];
       for (let i = 0; i < g.names.length; i++) v[g.offset + i] = num(+arr[i]);
     }
-    const f = { t, seq, v };
+    const f = { t, seq, v, mode: typeof m.mode === 'string' ? m.mode : '' };
     S.history.push(f);
     while (S.history.length && S.history[0].t < t - KEEP_S) S.history.shift();
 
     if (S.audio.state !== 'playing') show(f);
+    if (m.style && typeof m.style === 'object') onStyleFrame(m.style);
+    else if (S.styleUi.skipped && now >= S.styleUi.quietUntil) styleQuery();
     if (S.hello && S.framesTotal >= 30) document.body.dataset.frames = String(S.framesTotal);
     if (!$('face-overlay').hidden && S.hello) $('face-overlay').hidden = true;
     S.dirty = true;
@@ -405,6 +452,7 @@
   function show(f) {
     S.shown = f;
     renderFace(f);
+    setMode(f.mode);
   }
 
   // The neutral frame of protocols.md §1.1 (AUs 0, head 0, gaze (0,0,−1)), shown until frames come.
@@ -413,6 +461,271 @@
     for (const eye of ['gaze_0_z', 'gaze_1_z']) if (S.idx.has(eye)) v[S.idx.get(eye)] = -1;
     S.shown = null;
     renderFace({ t: NaN, seq: -1, v });
+  }
+
+
+  // ---- Mode -----------------------------------------------------------------------------------
+
+  // The conversational mode of the frame shown ("" = none: the indicator shows "—").
+  function setMode(mode) {
+    const m = Object.prototype.hasOwnProperty.call(MODES, mode) ? mode : '';
+    if (m === S.mode && document.body.dataset.mode === m) return;
+    S.mode = m;
+    document.body.dataset.mode = m;
+    $('mode').dataset.mode = m;
+    setText('mode-text', m || '—');
+  }
+
+  // ---- Style ----------------------------------------------------------------------------------
+  //
+  // An agent stream's style, set from the sliders with {"type":"style","stream":ID, field: value}
+  // on this subscriber connection. The daemon answers each message in order, with the whole style
+  // in effect ({"type":"style","style":{…}}) or an error; the sliders show what is in effect (hello,
+  // acks, and the style a frame carries where it changed), except the one being dragged and the
+  // fields whose values are still on their way.
+
+  function buildStyleCard() {
+    for (const f of STYLE_FIELDS) {
+      const box = $(f.group === 'expr' ? 'style-expr' : 'style-gain');
+      const row = document.createElement('div');
+      row.className = 'slider';
+      row.title = f.tip;
+      const id = 'style-' + f.k;
+      const label = document.createElement('label');
+      label.htmlFor = id;
+      label.textContent = f.name;
+      const input = document.createElement('input');
+      input.type = 'range';
+      input.id = id;
+      input.dataset.field = f.k;
+      input.min = String(f.min);
+      input.max = String(f.max);
+      input.step = String(STYLE_STEP);
+      input.value = String(f.def);
+      input.setAttribute('aria-describedby', id + '-tip');
+      const out = document.createElement('output');
+      out.id = id + '-value';
+      out.htmlFor = id;
+      out.setAttribute('aria-hidden', 'true');
+      const tip = document.createElement('span');
+      tip.id = id + '-tip';
+      tip.className = 'visually-hidden';
+      tip.textContent = f.tip;
+      row.append(label, input, out, tip);
+      box.appendChild(row);
+      showSliderValue(f, f.def);
+      input.addEventListener('input', () => onSlider(f, input, false));
+      input.addEventListener('change', () => onSlider(f, input, true));
+      input.addEventListener('pointerdown', () => { S.styleUi.held = f.k; });
+    }
+    const release = () => {
+      if (!S.styleUi.held) return;
+      S.styleUi.held = '';
+      syncSliders();
+    };
+    window.addEventListener('pointerup', release);
+    window.addEventListener('pointercancel', release);
+    $('style-reset').addEventListener('click', () => {
+      const u = S.styleUi;
+      for (const f of STYLE_FIELDS) {
+        u.pending[f.k] = f.def;
+        const el = $('style-' + f.k);
+        el.value = String(f.def);
+        showSliderValue(f, f.def);
+      }
+      styleFlush();
+    });
+  }
+
+  function styleText(f, x) {
+    const s = f2(x);
+    return f.min < 0 && x > 0.004 ? '+' + s : s;
+  }
+  function showSliderValue(f, x) {
+    const el = $('style-' + f.k);
+    const text = styleText(f, x);
+    setText('style-' + f.k + '-value', text);
+    if (el.getAttribute('aria-valuetext') !== text) el.setAttribute('aria-valuetext', text);
+  }
+
+  function styleStreamId() {
+    return S.hello && S.hello.stream ? String(S.hello.stream.id || '') : '';
+  }
+  function styleIsAgent() {
+    const st = S.hello && S.hello.stream;
+    return !!st && st.role === 'agent';
+  }
+  function canStyle() {
+    const st = S.hello && S.hello.stream;
+    return S.connected && !!S.ws && S.ws.readyState === WebSocket.OPEN && styleIsAgent() && st.active !== false && !S.lastEnd;
+  }
+
+  function updateStyleUi() {
+    const on = canStyle();
+    $('style-fields').disabled = !on;
+    $('style-reset').disabled = !on;
+    $('style-card').dataset.enabled = on ? 'true' : 'false';
+    const st = S.hello && S.hello.stream;
+    let note, sub = 'expressivity and gains of an agent stream';
+    if (!S.connected || !S.hello) note = 'Style: not connected.';
+    else if (S.lastEnd || (st && st.active === false)) note = 'Style: the stream is not active.';
+    else if (!styleIsAgent()) {
+      note = 'Style: “' + styleStreamId() + '” is not an agent stream (a partner, or conversation disabled): it has no style.';
+    } else {
+      note = 'Moving a slider sets the style of “' + styleStreamId() + '” (in ≈ 0.3 s + latency).';
+      sub = 'agent “' + styleStreamId() + '”' + (st.partner ? ', listening to “' + st.partner + '”' : '');
+    }
+    setText('style-note', note);
+    setText('style-sub', sub);
+  }
+
+  // Drops the unsent values and forgets the unanswered messages (a new connection or stream).
+  function styleForgetRequests() {
+    const u = S.styleUi;
+    clearTimeout(u.timer);
+    u.timer = 0;
+    u.pending = {};
+    u.queue = [];
+    u.quietUntil = 0;
+    u.skipped = false;
+  }
+
+  function setStyleError(text) {
+    S.styleUi.error = text;
+    setText('style-error', text);
+    document.body.dataset.styleError = text;
+  }
+
+  function onSlider(f, input, released) {
+    const x = Number(input.value);
+    showSliderValue(f, Number.isFinite(x) ? x : 0);
+    const u = S.styleUi;
+    if (released && u.held === f.k) u.held = '';
+    // A change after the input events of the same value (the release) has nothing new to send.
+    const same = u.lastInput.k === f.k && u.lastInput.x === x;
+    u.lastInput = released ? { k: '', x: NaN } : { k: f.k, x };
+    if (!canStyle() || (released && same)) return;
+    // Not clamped here: the slider's range bounds it, the daemon validates (and refuses) the rest.
+    u.pending[f.k] = x;
+    styleSchedule();
+  }
+
+  // Throttle: one message per STYLE_SEND_MS at most, the last value always sent (trailing edge).
+  function styleSchedule() {
+    const u = S.styleUi;
+    if (u.timer) return;
+    const wait = Math.max(0, u.lastSend + STYLE_SEND_MS - performance.now());
+    if (wait === 0) styleFlush();
+    else u.timer = setTimeout(() => { u.timer = 0; styleFlush(); }, wait);
+  }
+
+  function styleSend(fields, kind) {
+    const id = styleStreamId();
+    if (!canStyle() || !id) return false;
+    const msg = Object.assign({ type: 'style', stream: id }, fields);
+    try {
+      S.ws.send(JSON.stringify(msg));
+    } catch (e) {
+      return false;
+    }
+    const u = S.styleUi;
+    u.queue.push({ kind, fields: Object.keys(fields) });
+    const lat = S.hello && Number.isFinite(S.hello.latency_s) ? S.hello.latency_s : 0.5;
+    if (kind === 'user') u.quietUntil = performance.now() + (lat + STYLE_QUIET_S) * 1000;
+    return true;
+  }
+
+  function styleFlush() {
+    const u = S.styleUi;
+    clearTimeout(u.timer);
+    u.timer = 0;
+    const fields = u.pending;
+    u.pending = {};
+    if (!Object.keys(fields).length) return;
+    if (styleSend(fields, 'user')) u.lastSend = performance.now();
+  }
+
+  // An empty style message changes nothing and is answered with the style in effect.
+  function styleQuery() {
+    S.styleUi.skipped = false;
+    styleSend({}, 'query');
+  }
+
+  // The fields a reply must not move: the slider held, values not sent yet, values sent later.
+  function styleBusyFields() {
+    const u = S.styleUi;
+    const busy = new Set(Object.keys(u.pending));
+    if (u.held) busy.add(u.held);
+    for (const q of u.queue) for (const k of q.fields) busy.add(k);
+    return busy;
+  }
+
+  // Takes a (partial) style as the one in effect and shows it.
+  function applyStyle(style) {
+    const next = {};
+    for (const f of STYLE_FIELDS) {
+      const x = style && Number.isFinite(+style[f.k]) && style[f.k] !== null ? +style[f.k] : (S.style ? S.style[f.k] : f.def);
+      next[f.k] = x;
+    }
+    S.style = next;
+    document.body.dataset.style = JSON.stringify(next);
+    syncSliders();
+  }
+
+  function syncSliders() {
+    const busy = styleBusyFields();
+    for (const f of STYLE_FIELDS) {
+      const el = $('style-' + f.k);
+      // The range again (a slider may have been given another one), then the value in effect.
+      if (el.min !== String(f.min)) el.min = String(f.min);
+      if (el.max !== String(f.max)) el.max = String(f.max);
+      if (busy.has(f.k)) continue;
+      const x = S.style ? S.style[f.k] : f.def;
+      el.value = String(x);
+      showSliderValue(f, x);
+    }
+  }
+
+  function onStyleHello(m, fresh) {
+    if (fresh) {
+      styleForgetRequests();
+      setStyleError('');
+    }
+    if (styleIsAgent()) {
+      if (m.style && typeof m.style === 'object') applyStyle(m.style);
+      // The hello tells the style the stream started with: ask for the one in effect now.
+      if (canStyle()) styleQuery();
+    } else {
+      S.style = null;
+      delete document.body.dataset.style;
+      syncSliders();
+    }
+    updateStyleUi();
+  }
+
+  function onStyleFrame(style) {
+    // Within the quiet time after our own message, a frame may carry a style already superseded
+    // (released after the latency): keep the acknowledged one, and ask again afterwards.
+    if (performance.now() < S.styleUi.quietUntil) {
+      S.styleUi.skipped = true;
+      return;
+    }
+    S.styleUi.skipped = false;
+    applyStyle(style);
+  }
+
+  function onStyleAck(m) {
+    const q = S.styleUi.queue.shift();
+    if (m.stream && m.stream !== styleStreamId()) return;
+    if (q && q.kind === 'user') setStyleError('');
+    if (m.style && typeof m.style === 'object') applyStyle(m.style);
+  }
+
+  function onStyleError(m) {
+    S.styleUi.queue.shift();
+    const code = m.code || 'error';
+    setStyleError('Refused by the daemon (' + code + '): ' + (m.message || 'no reason given'));
+    syncSliders();
   }
 
   // ---- Face -----------------------------------------------------------------------------------
@@ -965,7 +1278,10 @@
     }
     window.addEventListener('resize', () => { S.dirty = true; });
     setChannels(PROTOCOL_CHANNELS);
+    buildStyleCard();
+    setMode('');
     updateAudioUi();
+    updateStyleUi();
     setInterval(updateStats, 250);
     requestAnimationFrame(loop);
     connect();

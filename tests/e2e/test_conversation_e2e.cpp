@@ -401,6 +401,12 @@ TEST(ConversationE2E, TheStyleMessageChangesALiveStreamAndBadOnesChangeNothing) 
   ASSERT_TRUE(user.connect(http, "/v1/ingest?stream=user"));
   ASSERT_TRUE(user.send_text(start_msg("user", {{"role", "partner"}}).dump()));
   (void)user.read(5);
+  // A viewer that follows "auto" follows the newest ingest stream with a face: the agent, not
+  // the partner that started after it.
+  WsClient follower;
+  ASSERT_TRUE(follower.connect(http, "/v1/frames"));
+  const json fh = json::parse(follower.read(5).value_or("{}"));
+  EXPECT_EQ(fh["stream"].value("id", ""), "agent") << fh.dump();
   ASSERT_TRUE(user.send_text(R"({"type":"style","head":1})"));
   const auto u = read_until(user, 5, [](const json& m) { return m["type"] == "error"; });
   ASSERT_FALSE(u.empty());

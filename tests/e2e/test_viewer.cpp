@@ -2,7 +2,10 @@
 // file source looped, and headless Chromium driven over the Chrome DevTools Protocol with the
 // project's WebSocket client. The page must show frames moving the face without any console
 // message, survive a daemon restart (reconnect with backoff), and leave a screenshot in the build
-// directory. Every wait has a deadline; Chromium and the daemons are killed on every path (RAII).
+// directory. A second test plays a recorded dialogue (the agent ingested, the partner the file
+// source): the mode indicator follows the turns, the Style sliders set the agent's style through
+// the daemon, and its screenshot (viewer-dialogue.png in the build directory) is docs/viewer.png.
+// Every wait has a deadline; Chromium and the daemons are killed on every path (RAII).
 #include <gtest/gtest.h>
 #include <fcntl.h>
 #include <signal.h>
@@ -10,8 +13,11 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -278,6 +284,16 @@ const char* const kFaceAttributes = R"JS(JSON.stringify((() => {
   };
 })()))JS";
 
+// The page's set-up for a screenshot: events on, 1280×800, the light scheme.
+void prepare_page(Cdp& page) {
+  page.call("Runtime.enable");
+  page.call("Log.enable");
+  page.call("Page.enable");
+  page.call("Emulation.setDeviceMetricsOverride",
+            {{"width", 1280}, {"height", 800}, {"deviceScaleFactor", 1}, {"mobile", false}});
+  page.call("Emulation.setEmulatedMedia", {{"features", json::array({{{"name", "prefers-color-scheme"}, {"value", "light"}}})}});
+}
+
 }  // namespace
 
 TEST(ViewerE2E, ThePageShowsTheStreamMovesTheFaceAndReconnectsAfterARestart) {
@@ -288,12 +304,7 @@ TEST(ViewerE2E, ThePageShowsTheStreamMovesTheFaceAndReconnectsAfterARestart) {
   daemon.emplace(config(ports));
   Chromium chromium;
   Cdp page(chromium.port());
-  page.call("Runtime.enable");
-  page.call("Log.enable");
-  page.call("Page.enable");
-  page.call("Emulation.setDeviceMetricsOverride",
-            {{"width", 1280}, {"height", 800}, {"deviceScaleFactor", 1}, {"mobile", false}});
-  page.call("Emulation.setEmulatedMedia", {{"features", json::array({{{"name", "prefers-color-scheme"}, {"value", "light"}}})}});
+  prepare_page(page);
   page.call("Page.navigate", {{"url", "http://127.0.0.1:" + std::to_string(ports.http) + "/"}});
   const std::string url = "http://127.0.0.1:" + std::to_string(ports.http) + "/";
   EXPECT_EQ(page.wait_for("location.href === '" + url + "' && document.readyState === 'complete'",
@@ -395,4 +406,346 @@ TEST(ViewerE2E, ThePageShowsTheStreamMovesTheFaceAndReconnectsAfterARestart) {
   }
   EXPECT_TRUE(unexpected.empty()) << dump_events(unexpected);
   EXPECT_LT(seconds_since(t_start), 60.0);
+}
+
+namespace {
+
+// The daemon with a recorded dialogue (tests/data/dialogue_*.wav, make_dialogue.sh): the partner's
+// voice is the file source's stream "mic", looped in real time, a partner (no face); an ingest
+// stream is an agent that listens to it.
+std::string dialogue_config(const Ports& p) {
+  const json c = {
+      {"model", "rules"},
+      {"http", {{"port", p.http}, {"web_root", "web"}}},
+      {"greta", {{"zmq", {{"endpoint", "tcp://127.0.0.1:" + std::to_string(p.zmq)}}}}},
+      {"source", {{"mode", "file"}, {"file", {{"path", "tests/data/dialogue_partner.wav"}, {"loop", true}, {"paced", true}}}}},
+      {"conversation", {{"partner", "mic"}, {"partner_streams", json::array({"mic"})}}},
+      {"shutdown", {{"drain_s", 0}}}};
+  return c.dump(2);
+}
+
+struct Turn {
+  std::string who;
+  double start = 0, end = 0;
+};
+std::vector<Turn> dialogue_turns() {
+  std::vector<Turn> turns;
+  std::ifstream in(data_path("dialogue_turns.txt"));
+  for (Turn t; in >> t.who >> t.start >> t.end;) turns.push_back(t);
+  return turns;
+}
+
+// Sends the agent's voice as ingest stream "agent" in real time (20 ms chunks) on its own thread.
+// The partner's file loops from the daemon's start, so the agent's audio is lined up with it: the
+// sender sends silence until the daemon logs the link ("its audio N frames earlier": the
+// partner's time is the agent's + N/30 s), then from the agent's recording at the partner's
+// position (wrapping with the loop), until stop() or max_s. Keeps what comes back (hello, frames).
+class AgentSender {
+ public:
+  AgentSender(std::uint16_t http, const Daemon& daemon, double max_s) : daemon_(daemon) {
+    voice_ = read_reference_wav(data_path("dialogue_agent.wav"));
+    loop_ = read_reference_wav(data_path("dialogue_partner.wav")).size();
+    th_ = std::thread([this, http, max_s] { run(http, max_s); });
+  }
+  ~AgentSender() {
+    stop();
+    if (th_.joinable()) th_.join();
+  }
+  AgentSender(const AgentSender&) = delete;
+  AgentSender& operator=(const AgentSender&) = delete;
+
+  void stop() { stop_ = true; }
+  void join() {
+    stop();
+    if (th_.joinable()) th_.join();
+  }
+  bool aligned() const { return aligned_; }
+  // The dialogue's time (s, the partner's file time modulo its length) of the agent's frame time t.
+  double dialogue_time(double t) const { return std::fmod(t + static_cast<double>(offset_) / 30.0, static_cast<double>(loop_) / 16000); }
+  // The agent's stream time from which it sends the recording (before: silence).
+  double voiced_from() const { return static_cast<double>(aligned_at_) / 16000; }
+  long offset_frames() const { return offset_; }
+  // After join(): the messages received, and what went wrong.
+  const std::vector<json>& received() const { return received_; }
+  const std::string& error() const { return error_; }
+
+ private:
+  void run(std::uint16_t http, double max_s) {
+    WsClient ws;
+    if (!ws.connect(http, "/v1/ingest?stream=agent")) return fail("connect: " + ws.error());
+    if (!ws.send_text(R"({"type":"start","sample_rate":16000,"format":"s16le"})")) return fail("start: " + ws.error());
+    const auto hello = ws.read(5);
+    if (!hello) return fail("no hello");
+    received_.push_back(json::parse(*hello, nullptr, false));
+    const std::regex linked(R"(stream agent epoch \d+: listens to partner mic \(its audio (-?\d+) frames earlier\))");
+    std::vector<std::int16_t> pcm(320);
+    std::size_t sent = 0;
+    const auto t0 = Clock::now();
+    while (!stop_ && seconds_since(t0) < max_s) {
+      if (!aligned_ && sent % 1600 == 0) {  // every 100 ms
+        std::smatch m;
+        const std::string log = daemon_.log();
+        if (std::regex_search(log, m, linked)) {
+          offset_ = std::stol(m[1]);
+          aligned_at_ = sent;
+          aligned_ = true;
+        }
+      }
+      const auto shift = static_cast<std::int64_t>(std::llround(static_cast<double>(offset_) * 16000.0 / 30.0));
+      for (std::size_t j = 0; j < pcm.size(); ++j) {
+        float x = 0;
+        if (aligned_) {
+          const auto pos = static_cast<std::int64_t>(sent + j) + shift;
+          const auto k = static_cast<std::size_t>(((pos % static_cast<std::int64_t>(loop_)) + static_cast<std::int64_t>(loop_)) %
+                                                  static_cast<std::int64_t>(loop_));
+          x = k < voice_.size() ? voice_[k] : 0.0f;
+        }
+        pcm[j] = static_cast<std::int16_t>(std::lrint(x * 32767.0f));
+      }
+      if (!ws.send_binary(pcm.data(), pcm.size() * 2)) return fail("send: " + ws.error());
+      sent += pcm.size();
+      std::this_thread::sleep_until(t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(sent / 16000.0)));
+    }
+    if (!ws.send_text(R"({"type":"stop"})")) return fail("stop: " + ws.error());
+    const auto until = Clock::now() + std::chrono::seconds(10);
+    while (Clock::now() < until) {
+      const auto m = ws.read(std::max(0.01, std::chrono::duration<double>(until - Clock::now()).count()));
+      if (!m) break;
+      received_.push_back(json::parse(*m, nullptr, false));
+      if (received_.back().value("type", "") == "end") return;
+    }
+    fail("no end within 10 s of the stop");
+  }
+  void fail(const std::string& why) { error_ = why; }
+
+  const Daemon& daemon_;
+  std::vector<float> voice_;
+  std::size_t loop_ = 1;
+  std::atomic<bool> stop_{false}, aligned_{false};
+  std::atomic<long> offset_{0};
+  std::atomic<std::size_t> aligned_at_{0};
+  std::vector<json> received_;
+  std::string error_;
+  std::thread th_;
+};
+
+// Sets a slider as a user would leave it: the value, then its input and change events.
+std::string move_slider(const std::string& field, const std::string& value, const std::string& max = "") {
+  return "(() => { const el = document.getElementById('style-" + field + "'); " + (max.empty() ? "" : "el.max = '" + max + "'; ") +
+         "el.value = '" + value + "'; el.dispatchEvent(new Event('input', { bubbles: true })); " +
+         "el.dispatchEvent(new Event('change', { bubbles: true })); return el.value; })()";
+}
+
+json page_style(Cdp& page) {
+  const json s = page.eval("document.body.dataset.style || ''");
+  return s.is_string() && !s.get<std::string>().empty() ? json::parse(s.get<std::string>(), nullptr, false) : json();
+}
+
+}  // namespace
+
+// The conversation on the page: an agent stream that listens to a partner (the recorded
+// dialogue), the mode indicator following the turns, the Style card's sliders setting the
+// stream's style through the daemon (acknowledged, carried by the frames), a refused value shown.
+TEST(ViewerE2E, TheModeFollowsTheDialogueAndTheStyleSlidersSetTheAgentsStyle) {
+  ASSERT_TRUE(fs::exists(kChromium)) << kChromium << " is not installed (scripts/setup.sh installs it)";
+  const auto t_start = Clock::now();
+  const Ports ports;
+  Daemon daemon(dialogue_config(ports));
+  Chromium chromium;
+  Cdp page(chromium.port());
+  prepare_page(page);
+  // The viewer follows ?stream= (the stream form sets it too).
+  const std::string url = "http://127.0.0.1:" + std::to_string(ports.http) + "/?stream=agent";
+  page.call("Page.navigate", {{"url", url}});
+  EXPECT_EQ(page.wait_for("location.href === '" + url + "' && document.readyState === 'complete'",
+                          [](const json& v) { return v == true; }, 10),
+            true);
+
+  // Before the agent starts: the hello of an inactive stream, no role: no mode, the card disabled.
+  const json waiting = page.wait_for("document.body.dataset.state", [](const json& v) { return v == "waiting"; }, 10);
+  EXPECT_EQ(waiting, "waiting") << page.eval("document.getElementById('status-text').textContent");
+  EXPECT_EQ(page.eval("document.body.dataset.stream"), "agent");
+  EXPECT_EQ(page.eval("document.getElementById('style-fields').disabled"), true);
+  EXPECT_EQ(page.eval("document.getElementById('style-reset').disabled"), true);
+  EXPECT_EQ(page.eval("document.getElementById('mode-text').textContent"), "—");
+  EXPECT_EQ(page.eval("document.body.dataset.mode"), "");
+  EXPECT_EQ(page.eval("document.querySelectorAll('#style-fields input[type=range]').length"), 11);
+
+  AgentSender agent(ports.http, daemon, 60);
+  const std::string frames_expr = "document.body ? Number(document.body.dataset.frames || 0) : 0";
+  const long frames = frames_of(page.wait_for(frames_expr, [](const json& v) { return frames_of(v) >= 30; }, 15));
+  ASSERT_GE(frames, 30) << "status: " << page.eval("document.getElementById('status-text').textContent") << "\n" << daemon.log();
+  const json enabled = page.wait_for("document.getElementById('style-card').dataset.enabled", [](const json& v) { return v == "true"; }, 5);
+  EXPECT_EQ(enabled, "true") << page.eval("document.getElementById('style-note').textContent");
+  EXPECT_EQ(page.eval("document.getElementById('style-fields').disabled"), false);
+  // The style in effect, from the hello (and the page's query): neutral.
+  const json neutral = {{"oac", 0}, {"spc", 0}, {"tmp", 0}, {"fld", 0}, {"pwr", 0}, {"rep", 0},
+                        {"head", 1}, {"gaze", 1}, {"eyebrows", 1}, {"mouth", 1}, {"blink", 1}};
+  EXPECT_EQ(page_style(page), neutral);
+  EXPECT_EQ(page.eval("document.getElementById('style-head').value"), "1");
+  const auto t_linked = Clock::now();
+  while (!agent.aligned() && seconds_since(t_linked) < 5) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  ASSERT_TRUE(agent.aligned()) << "no partner link in the log:\n" << daemon.log();
+
+  // A slider: head 0. The daemon acknowledges, the page shows the style in effect, the head stops.
+  const auto t_style = Clock::now();
+  EXPECT_EQ(page.eval(move_slider("head", "0")), "0");
+  const json head0 = page.wait_for("document.body.dataset.style || ''", [](const json& v) {
+    const json s = json::parse(v.get<std::string>(), nullptr, false);
+    return s.is_object() && s.value("head", -1.0) == 0.0;
+  }, 5);
+  const double ack_s = seconds_since(t_style);
+  EXPECT_EQ(page_style(page).value("head", -1.0), 0.0) << head0;
+  EXPECT_EQ(page_style(page).value("gaze", -1.0), 1.0) << "the other fields keep their values";
+  EXPECT_EQ(page.eval("document.getElementById('style-head-value').textContent"), "0.00");
+  const json still = page.wait_for("document.getElementById('head').getAttribute('transform') + ' ' + "
+                                   "document.getElementById('features').getAttribute('transform')",
+                                   [](const json& v) { return v == "translate(200.0 225.0) rotate(0.00) translate(0.00 0.00)"; }, 5);
+  const double still_s = seconds_since(t_style);
+  EXPECT_EQ(still, "translate(200.0 225.0) rotate(0.00) translate(0.00 0.00)") << "the frames with head 0 reach the face";
+
+  // A value the daemon refuses (the slider given a wider range, its own handler sends it): the
+  // error is shown on the page, the slider goes back to the value in effect, nothing changes.
+  EXPECT_EQ(page.eval(move_slider("head", "5", "5")), "5");
+  const json refused = page.wait_for("document.getElementById('style-error').textContent",
+                                     [](const json& v) { return v.is_string() && !v.get<std::string>().empty(); }, 5);
+  ASSERT_TRUE(refused.is_string()) << refused;
+  EXPECT_NE(refused.get<std::string>().find("bad_style"), std::string::npos) << refused;
+  EXPECT_NE(refused.get<std::string>().find("style.head = 5"), std::string::npos) << refused;
+  EXPECT_EQ(page.eval("getComputedStyle(document.getElementById('style-error')).display"), "block");
+  EXPECT_EQ(page.eval("document.getElementById('style-head').value"), "0");
+  EXPECT_EQ(page.eval("document.getElementById('style-head').max"), "2");
+  EXPECT_EQ(page_style(page).value("head", -1.0), 0.0);
+
+  // Two more (the head back, a wider spatial extent): acknowledged, the error cleared.
+  EXPECT_EQ(page.eval(move_slider("head", "1")), "1");
+  EXPECT_EQ(page.eval(move_slider("spc", "0.5")), "0.5");
+  const json wider = page.wait_for("document.body.dataset.style || ''", [](const json& v) {
+    const json s = json::parse(v.get<std::string>(), nullptr, false);
+    return s.is_object() && s.value("head", -1.0) == 1.0 && s.value("spc", -1.0) == 0.5;
+  }, 5);
+  EXPECT_EQ(page_style(page).value("spc", -1.0), 0.5) << wider;
+  EXPECT_EQ(page.eval("document.getElementById('style-error').textContent"), "");
+  EXPECT_EQ(page.eval("document.getElementById('style-spc-value').textContent"), "+0.50");
+
+  // The mode follows the turns: sampled every 100 ms with the frame's time (the stats' "t · seq",
+  // updated at 4 Hz: up to 0.25 s older than the mode), away from the turns' edges (the modes
+  // change ~0.1 s after them: hysteresis, the partner's voice taking the turn).
+  const auto turns = dialogue_turns();
+  ASSERT_EQ(turns.size(), 5u);
+  struct Sample {
+    double t, d;
+    std::string mode;
+  };
+  std::vector<Sample> in_agent, in_partner;
+  std::string shot_png;
+  const auto t_modes = Clock::now();
+  while (seconds_since(t_modes) < 45 && (in_agent.size() < 10 || in_partner.size() < 10 || shot_png.empty())) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    const json s = page.eval("JSON.stringify({ mode: document.body.dataset.mode, text: document.getElementById('mode-text').textContent, "
+                             "t: document.getElementById('stream-t').textContent, frames: Number(document.body.dataset.frames || 0) })");
+    const json j = json::parse(s.get<std::string>());
+    const std::string mode = j["mode"];
+    EXPECT_EQ(j["text"].get<std::string>(), mode.empty() ? "—" : mode);
+    const double t = std::atof(j["t"].get<std::string>().c_str());
+    if (t < agent.voiced_from() + 1.0) continue;  // silence, then the agent's first words
+    const double d = agent.dialogue_time(t);
+    for (const auto& turn : turns) {
+      if (d < turn.start + 0.4 || d > turn.end - 0.5) continue;
+      (turn.who == "agent" ? in_agent : in_partner).push_back({t, d, mode});
+      // The screenshot for the README: the agent listening, the curves filled (10 s: the second partner turn, usually).
+      if (turn.who == "partner" && mode == "listening" && shot_png.empty() && j["frames"].get<long>() >= 320) {
+        const json shot = page.call("Page.captureScreenshot", {{"format", "png"}}, 20);
+        shot_png = base64_decode(shot.value("data", ""));
+        EXPECT_EQ(page.eval("document.body.dataset.mode"), "listening") << "still listening after the screenshot";
+      }
+    }
+  }
+  const double modes_s = seconds_since(t_modes);
+  EXPECT_GE(in_agent.size(), 10u);
+  EXPECT_GE(in_partner.size(), 10u);
+  for (const auto& s : in_agent) EXPECT_EQ(s.mode, "speaking") << "agent's turn, frame t " << s.t << " (dialogue " << s.d << " s)";
+  for (const auto& s : in_partner) EXPECT_EQ(s.mode, "listening") << "partner's turn, frame t " << s.t << " (dialogue " << s.d << " s)";
+
+  // Nothing on the console.
+  page.call("Runtime.evaluate", {{"expression", "1"}});
+  const auto quiet = page.console_events();
+  EXPECT_TRUE(quiet.empty()) << dump_events(quiet);
+
+  // The screenshot (docs/viewer.png is this one): the sliders, the mode "listening".
+  ASSERT_GT(shot_png.size(), 24u) << "no screenshot while listening";
+  EXPECT_EQ(shot_png.substr(0, 8), std::string("\x89PNG\r\n\x1a\n", 8));
+  EXPECT_EQ(be32(shot_png, 16), 1280u);
+  EXPECT_EQ(be32(shot_png, 20), 800u);
+  EXPECT_GT(shot_png.size(), 20'000u);
+  const fs::path out = fs::path(BEHAVE_BIN_DIR) / ".." / "viewer-dialogue.png";
+  std::ofstream(out, std::ios::binary) << shot_png;
+  EXPECT_TRUE(fs::exists(out));
+
+  // Reset: the neutral style, in one message.
+  page.eval("document.getElementById('style-reset').click(), 1");
+  const json reset = page.wait_for("document.body.dataset.style || ''", [&](const json& v) {
+    return json::parse(v.get<std::string>(), nullptr, false) == neutral;
+  }, 5);
+  EXPECT_EQ(page_style(page), neutral) << reset;
+  EXPECT_EQ(page.eval("document.getElementById('style-spc').value"), "0");
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the ingest client gets the frames with it
+
+  // The stream ends: no mode, the card disabled again.
+  agent.join();
+  EXPECT_EQ(agent.error(), "");
+  const json ended = page.wait_for("document.body.dataset.state", [](const json& v) { return v == "waiting"; }, 10);
+  EXPECT_EQ(ended, "waiting");
+  EXPECT_EQ(page.eval("document.body.dataset.mode"), "");
+  EXPECT_EQ(page.eval("document.getElementById('style-fields').disabled"), true);
+
+  // The frames themselves (the ingest client's copy): the style they carry where it changed, and
+  // from 9 frames (300 ms) after head 0 took effect, a still head until it came back.
+  const auto& got = agent.received();
+  ASSERT_FALSE(got.empty());
+  EXPECT_EQ(got.front().value("type", ""), "hello");
+  EXPECT_EQ(got.front()["stream"].value("role", ""), "agent");
+  EXPECT_EQ(got.front()["stream"].value("partner", ""), "mic");
+  std::vector<std::size_t> styled;
+  std::vector<json> fr;
+  for (const auto& m : got)
+    if (m.value("type", "") == "frame") {
+      if (m.contains("style")) styled.push_back(fr.size());
+      fr.push_back(m);
+    }
+  ASSERT_GE(styled.size(), 3u) << "the start, head 0, head 1 / spc 0.5, the reset";
+  EXPECT_EQ(styled[0], 0u);
+  EXPECT_EQ(fr[styled[0]]["style"], neutral);
+  std::size_t a = fr.size(), b = fr.size();
+  for (std::size_t i = 0; i < styled.size(); ++i)
+    if (fr[styled[i]]["style"].value("head", -1.0) == 0.0) {
+      a = styled[i];
+      b = i + 1 < styled.size() ? styled[i + 1] : fr.size();
+      break;
+    }
+  ASSERT_LT(a, fr.size()) << "no frame carries head 0";
+  EXPECT_EQ(fr[a]["style"].value("spc", -1.0), 0.0);
+  std::string styles;
+  for (const auto k : styled) styles += std::to_string(k) + " " + fr[k]["style"].dump() + "\n";
+  EXPECT_GT(b, a + 9) << "head 0 lasted until the page showed a still head; frames " << fr.size() << ", styled:\n" << styles;
+  for (std::size_t k = a + 9; k < b; ++k)
+    for (const auto& h : fr[k]["head"]) ASSERT_EQ(h.get<double>(), 0.0) << "frame " << k << "; styled:\n" << styles;
+  bool moved_before = false;
+  for (std::size_t k = 0; k < a; ++k) moved_before = moved_before || fr[k]["head"][0].get<double>() != 0.0;
+  EXPECT_TRUE(moved_before) << "the head moved before head 0";
+  ASSERT_GE(styled.size(), 4u) << styles;
+  EXPECT_EQ(fr[styled[styled.size() - 2]]["style"].value("spc", -1.0), 0.5) << styles;
+  EXPECT_EQ(fr[styled[styled.size() - 2]]["style"].value("head", -1.0), 1.0) << styles;
+  EXPECT_EQ(fr[styled.back()]["style"], neutral) << "the reset; styled:\n" << styles;
+  std::size_t with_mode = 0;
+  for (const auto& f : fr) with_mode += f.contains("mode");
+  EXPECT_EQ(with_mode, fr.size()) << "every frame of an agent stream has its mode";
+
+  daemon.signal(SIGTERM);
+  EXPECT_EQ(daemon.wait(10), 0) << daemon.log();
+  const double total_s = seconds_since(t_start);
+  std::printf("[ timings  ] ack %.2f s, still head %.2f s, modes sampled %.1f s (%zu agent, %zu partner samples), "
+              "partner offset %ld frames, total %.1f s\n",
+              ack_s, still_s, modes_s, in_agent.size(), in_partner.size(), agent.offset_frames(), total_s);
+  EXPECT_LT(total_s, 90.0);
 }
