@@ -285,7 +285,7 @@ void Outputs::frame(const StreamInfo& s, const OutFrame& out) {
   if (server_) server_->stream_frame(s.id, out.json);
   if (csv_) csv_->frame(s.id, s.epoch, f, out.mode);
   if ((udp_out_ || zmq_ || asap_ || vmc_) && is_push_target(s.id)) {
-    if (udp_out_) udp_out_->frame(s.id, s.epoch, f);
+    if (udp_out_) udp_out_->frame(s.id, s.epoch, f, out.json.get());
     if (zmq_) zmq_->push(f);
     if (asap_) asap_->push(f);
     if (vmc_) vmc_->push(f);

@@ -58,10 +58,11 @@ bool valid_stream_id(std::string_view id) {
   return true;
 }
 
-std::string udp_frame_json(const std::string& stream, std::uint64_t epoch, const core::BehaviourFrame& f) {
+std::string udp_frame_json(const std::string& stream, std::uint64_t epoch, const core::BehaviourFrame& f,
+                           const std::string* frame_json) {
   if (!valid_stream_id(stream))
     throw std::invalid_argument("udp_out: stream id \"" + stream + "\" is not [A-Za-z0-9_.-]{1,32}");
-  std::string j = core::frame_json(f);
+  const std::string j = frame_json ? *frame_json : core::frame_json(f);
   static constexpr std::string_view kPrefix = "{\"type\":\"frame\",";
   if (j.compare(0, kPrefix.size(), kPrefix) != 0)
     throw std::logic_error("udp_out: core::frame_json no longer starts with {\"type\":\"frame\",");
@@ -255,12 +256,13 @@ void UdpFrameSink::hello(const std::string& stream, std::uint64_t epoch, std::st
   });
 }
 
-void UdpFrameSink::frame(const std::string& stream, std::uint64_t epoch, const core::BehaviourFrame& f) {
+void UdpFrameSink::frame(const std::string& stream, std::uint64_t epoch, const core::BehaviourFrame& f,
+                         const std::string* frame_json) {
   auto& im = *impl_;
   if (im.stop_requested) return;
   std::string j;
   try {
-    j = udp_frame_json(stream, epoch, f);
+    j = udp_frame_json(stream, epoch, f, frame_json);
   } catch (const std::invalid_argument& e) {
     ++im.refused;
     if (auto msg = im.input_log.pass(std::string("udp_out: frame refused: ") + e.what())) im.log->error(*msg);

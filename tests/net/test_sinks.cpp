@@ -121,6 +121,11 @@ TEST(UdpFrames, FrameDatagramIsByteExact) {
       "\"gaze\":[0.1004,0.0502,-0.9937,0.0804,0.0503,-0.9955],\"gaze_angle\":[0.0907,0.0505]}";
   EXPECT_EQ(udp_frame_json("mic", 1, {123, example_values()}), want);
   EXPECT_THROW(udp_frame_json("bad id", 1, {0, example_values()}), std::invalid_argument);
+  // An agent's frame as the daemon serialised it: its mode (and style) travel in the datagram.
+  core::FrameMeta meta;
+  meta.mode = "listening";
+  const std::string agent = core::frame_json({123, example_values()}, meta);
+  EXPECT_EQ(udp_frame_json("mic", 1, {123, example_values()}, &agent), want.substr(0, want.size() - 1) + ",\"mode\":\"listening\"}");
 }
 
 TEST(UdpFrames, WorstCaseFrameFitsIn1200Bytes) {

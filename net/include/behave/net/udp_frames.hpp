@@ -59,7 +59,10 @@ bool valid_stream_id(std::string_view id);
 
 // The §3.1 frame datagram: {"type":"frame","v":1,"stream":…,"epoch":…,"seq":…,"t":…,…}.
 // Throws std::invalid_argument on a bad stream id or a non-finite value (from core::frame_json).
-std::string udp_frame_json(const std::string& stream, std::uint64_t epoch, const core::BehaviourFrame& f);
+// `frame_json`: the frame message already serialised (core::frame_json with its FrameMeta), else
+// core::frame_json(f).
+std::string udp_frame_json(const std::string& stream, std::uint64_t epoch, const core::BehaviourFrame& f,
+                           const std::string* frame_json = nullptr);
 
 struct UdpFrameSinkConfig {
   bool enabled = false;                                // udp_out.enabled (the daemon's switch)
@@ -97,7 +100,9 @@ class UdpFrameSink {
   // second call (a new epoch, a changed latency) replaces the message and restarts the period.
   void hello(const std::string& stream, std::uint64_t epoch, std::string hello_json);
   // Sends udp_frame_json(stream, epoch, f).
-  void frame(const std::string& stream, std::uint64_t epoch, const core::BehaviourFrame& f);
+  // `frame_json`: the frame message as the daemon serialised it (with its conversation members,
+  // e.g. "mode"), else core::frame_json(f).
+  void frame(const std::string& stream, std::uint64_t epoch, const core::BehaviourFrame& f, const std::string* frame_json = nullptr);
   // Stops the stream's hello re-sends and sends `end_json` end_repeats times, end_interval_s apart.
   void end(const std::string& stream, std::uint64_t epoch, std::string end_json);
   // Stops the hello re-sends and refuses later calls; end repeats already under way still go out
