@@ -267,6 +267,49 @@ TEST(Backchannel, RepRaisesTheNodsPerBackchannelAndOacBelowZeroDropsCues) {
   EXPECT_NEAR(static_cast<double>(low.second) / m0.second, 0.5, 0.1) << "OAC −1 keeps half the cues";
 }
 
+// Gravano & Hirschberg 2011: a unit that ends in a rise and a pause invites a back-channel. One
+// utterance of 2 s at 36 st whose last 0.2 s rise to 39 st (or fall to 33 st), then silence: the
+// rising ones get a back-channel with probability 0.5, 0.2-0.4 s into the pause; the falling ones
+// never a rising-pause one (their final low pitch is Ward & Tsukahara's cue instead: every one of
+// them gets that back-channel, 700 ms after the fall starts). 400 listeners (seeds) each.
+TEST(Backchannel, ARisingPauseInvitesABackchannelAboutHalfTheTimeAndAFallingOneNever) {
+  auto run = [](double end_st, std::uint64_t seed, Backchannel& got) {
+    ListenerRules l(seed);
+    const int speech = 60, rise = 6;
+    for (int k = 0; k < 120; ++k) {
+      PartnerVoice v;
+      if (k < speech) {
+        v.active = true;
+        v.loudness = 1.0f;
+        v.f0_st = static_cast<float>(k < speech - rise ? 36.0 : 36.0 + (end_st - 36.0) * (k - (speech - rise) + 1) / rise);
+      }
+      l.step(Mode::listening, v);
+    }
+    if (l.backchannels().empty()) return false;
+    got = l.backchannels().front();
+    return true;
+  };
+  int rising = 0, falling = 0;
+  for (std::uint64_t seed = 1; seed <= 400; ++seed) {
+    Backchannel b;
+    if (run(39.0, seed, b)) {
+      ++rising;
+      EXPECT_EQ(b.cue, Backchannel::Cue::rising_pause);
+      EXPECT_EQ(b.cue_frame, 60u) << "the pause's first frame";
+      const double delay = (static_cast<double>(b.onset_frame) - 60.0) / 30.0;
+      EXPECT_GE(delay, 0.2 - 1e-9);
+      EXPECT_LE(delay, 0.4 + 1.0 / 30);
+    }
+    if (run(33.0, seed, b)) {
+      ++falling;
+      EXPECT_EQ(b.cue, Backchannel::Cue::low_pitch);
+      EXPECT_EQ(b.onset_frame, b.cue_frame + 21u) << "700 ms after the region starts";
+    }
+  }
+  EXPECT_NEAR(rising / 400.0, 0.5, 0.08);
+  EXPECT_EQ(falling, 400);
+}
+
 // ---- Listening gaze, idle behaviour ------------------------------------------------------------
 
 // Fraction of frames whose gaze is within 6° of the partner (a face at conversational distance).

@@ -214,14 +214,15 @@ ListenerRules::Impl::Impl(std::uint64_t seed)
   blink_target = rng_blink.uniform(0.0, 2.0);
 }
 
+// The lower edge of the bin that holds the 26th percentile: a frame is low when it lies in a bin
+// below it, so a steady pitch (every frame in one bin) never makes a region.
 double ListenerRules::Impl::p26() const {
   if (voiced < static_cast<std::uint32_t>(kMinVoicedFrames)) return 0.0;
   const double want = kLowPitchPercentile * voiced;
   double acc = 0;
   for (int b = 0; b < kPitchBins; ++b) {
-    const double n = hist[std::size_t(b)];
-    if (acc + n >= want) return (b + (want - acc) / std::max(n, 1.0)) * kPitchBinSt;  // within the bin
-    acc += n;
+    acc += hist[std::size_t(b)];
+    if (acc >= want) return b * kPitchBinSt;
   }
   return kPitchBins * kPitchBinSt;
 }

@@ -64,7 +64,8 @@ class ListenerRules {
   // The back-channels scheduled so far (the newest 1,024), in order.
   const std::vector<Backchannel>& backchannels() const;
   // The partner's pitch level below which a region counts as low: the 26th percentile of its
-  // voiced frames so far (semitones), or 0 while fewer than kMinVoicedFrames were seen.
+  // voiced frames so far (semitones; the lower edge of its 0.25-semitone bin), or 0 while fewer
+  // than kMinVoicedFrames were seen.
   double low_pitch_threshold() const;
   static constexpr int kMinVoicedFrames = 30;
 
