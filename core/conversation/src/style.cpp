@@ -59,7 +59,9 @@ Style style_from_json(const nlohmann::json& j, const Style& base, const std::str
                       const std::vector<std::string>& skip) {
   if (!j.is_object()) throw std::invalid_argument(where + ": must be an object of style fields");
   Style s = base;
-  for (const auto& [key, val] : j.items()) {
+  for (const auto& item : j.items()) {
+    const std::string& key = item.key();  // a name, not a structured binding: lambdas capture it
+    const nlohmann::json& val = item.value();
     if (std::find(skip.begin(), skip.end(), key) != skip.end()) continue;
     const auto& fs = style_fields();
     const auto it = std::find_if(fs.begin(), fs.end(), [&](const StyleField& f) { return key == f.name; });
