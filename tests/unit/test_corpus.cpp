@@ -629,6 +629,26 @@ TEST_F(CorpusTest, OffGridTimestampNamesFileAndLine) {
   EXPECT_TRUE(contains(e, "convert the video to 30 fps")) << e;
 }
 
+// A row far after the others would make a track of every frame in between (fuzz_openface_csv: a
+// row at 1e8 s asked for 335 GB): more than 60 s without rows is an error naming the line.
+TEST_F(CorpusTest, AMinuteWithoutRowsIsAnErrorNamingTheLine) {
+  wav("a", 5.0);
+  auto rows = rows_for(150);
+  rows[149].t = 100.0 + 149.0 / 30.0;  // line 151
+  csv("a", rows);
+  std::string e = error_of(no_val());
+  EXPECT_TRUE(contains(e, "a.csv:151: timestamp 104.967 leaves 100.000 s without rows after the row at 4.933 s (at most 60 s")) << e;
+  rows = rows_for(150);
+  for (auto& r : rows) r.t += 61.0;  // the first row at 61 s
+  csv("a", rows);
+  e = error_of(no_val());
+  EXPECT_TRUE(contains(e, "a.csv:2: timestamp 61.000 leaves 61.000 s without rows from the start")) << e;
+  rows = rows_for(150);
+  rows[149].t = 59.0 + 148.0 / 30.0;  // 59 s of missing rows: allowed (missing_row frames)
+  csv("a", rows);
+  EXPECT_FALSE(contains(error_of(no_val()), "without rows")) << error_of(no_val());
+}
+
 TEST_F(CorpusTest, DuplicateRowIsAnError) {
   wav("a", 5.0);
   auto rows = rows_for(150);

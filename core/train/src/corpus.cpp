@@ -39,6 +39,10 @@ constexpr double kPi = 3.14159265358979323846;
 constexpr double kFpsD = kFps;  // as a double, for the time arithmetic below
 constexpr std::size_t kMaxLineBytes = std::size_t{1} << 20;  // longer CSV lines are refused
 constexpr double kMaxTimestampS = 1.0e8;                      // keeps 30·t far inside int64
+// At most this many frames without a row (before the first row, or between two rows): the track
+// holds every frame of the grid, and one row stamped at 1e8 s asked for 3·10⁹ of them (335 GB,
+// found by fuzz_openface_csv). OpenFace writes a row for every video frame, tracked or not.
+constexpr std::int64_t kMaxMissingFrames = 60 * 30;
 
 // ---------------------------------------------------------------------------------------------
 // Small helpers
@@ -355,6 +359,14 @@ CsvData read_openface_csv(LineReader& in, const std::string& label, const Corpus
     throw CorpusError(label + ":" + std::to_string(dup->line) + ": duplicate row for grid frame " +
                       std::to_string(dup->k) + " (timestamp " + fixed(dup->t, 3) + "), already given at line " +
                       std::to_string(first->line));
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    const std::int64_t before = i ? rows[i - 1].k : -1;
+    if (rows[i].k - before - 1 > kMaxMissingFrames)
+      throw CorpusError(label + ":" + std::to_string(rows[i].line) + ": timestamp " + fixed(rows[i].t, 3) + " leaves " +
+                        fixed(static_cast<double>(rows[i].k - before - 1) / kFpsD, 3) + " s without rows " +
+                        (i ? "after the row at " + fixed(rows[i - 1].t, 3) + " s" : std::string("from the start")) +
+                        " (at most " + std::to_string(kMaxMissingFrames / 30) + " s: OpenFace writes a row for every frame)");
+  }
 
   CsvData d;
   d.k_last = rows.back().k;
