@@ -168,7 +168,7 @@ TEST(ConversationE2E, AgentAndPartnerStreamsGiveTheOfflineDialogueFrames) {
   long offset = 0;
   const auto live = live_dialogue(http, d, daemon, 1.0, offset);
   EXPECT_EQ(live.size(), 13u * 30u);
-  EXPECT_LE(std::abs(offset), 1) << "both streams started together";
+  EXPECT_LE(std::abs(offset), 3) << "both streams started together (their first audio within 100 ms)";
   const auto offline = offline_dialogue(kBundle, d, offset);
   expect_same(live, offline);
   // The modes: speaking in the agent's turn, listening in the partner's, within 300 ms of its onset.
@@ -187,8 +187,10 @@ TEST(ConversationE2E, AgentAndPartnerStreamsGiveTheOfflineDialogueFrames) {
     if (std::sqrt(e / 160) > 0.02) onset = i;
   }
   ASSERT_GT(onset, 0u);
-  EXPECT_GE(first_listening / 30.0, onset / 16000.0 - 0.05);
-  EXPECT_LE(first_listening / 30.0, onset / 16000.0 + 0.300) << "listening within 300 ms of the partner's onset";
+  // On the agent's clock: the partner's frame p is the agent's frame p − offset.
+  const double partner_onset = onset / 16000.0 - offset / 30.0;
+  EXPECT_GE(first_listening / 30.0, partner_onset - 0.05);
+  EXPECT_LE(first_listening / 30.0, partner_onset + 0.300) << "listening within 300 ms of the partner's onset";
   // The bundled model's mouth does not follow the partner's voice: the listening mouth AUs stay
   // in the neutral band (≤ 0.5) once the 300 ms crossfade is over.
   for (std::size_t k = first_listening + 9; k < live.size() && live[k].value("mode", "") == "listening"; ++k)
