@@ -3,6 +3,7 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <stdexcept>
 
@@ -31,6 +32,14 @@ void add_dialogue_options(CLI::App* cmd, DialogueOptions& d) {
   cmd->add_flag("--modes", d.modes,
                 "The conversation layer without a partner: speaking while the voice is active, idle behaviour in its "
                 "silences (implied by --partner)");
+}
+
+int check_dialogue_inputs(const char* tool, const std::vector<std::string>& inputs) {
+  std::error_code ec;
+  if (inputs.size() == 1 && !std::filesystem::is_directory(inputs[0], ec)) return 0;
+  std::fprintf(stderr, "behave %s: --partner, --modes and --style take one agent recording (IN), got %zu input(s)%s\n", tool,
+               inputs.size(), inputs.size() == 1 ? " (a directory)" : "");
+  return 2;
 }
 
 core::Style parse_style_arg(const std::string& text) {

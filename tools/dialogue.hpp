@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 
@@ -23,6 +24,9 @@ struct DialogueOptions {
 };
 
 void add_dialogue_options(CLI::App* cmd, DialogueOptions& d);
+
+// 0 when `inputs` is one file; else says why on standard error and returns 2 (a usage error).
+int check_dialogue_inputs(const char* tool, const std::vector<std::string>& inputs);
 
 // "--style" text (a JSON object, or name=value pairs separated by commas) to a style; throws
 // std::invalid_argument naming the field.

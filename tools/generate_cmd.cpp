@@ -185,12 +185,7 @@ int run_generate(const GenerateArgs& a) {
   // smoothers and blink rule; "paper" and "none" take the raw frames.
   sh.so.causal_post = a.smoothing == "causal";
   if (a.dialogue.active()) {
-    std::error_code ec;
-    if (a.inputs.size() != 1 || std::filesystem::is_directory(a.inputs[0], ec)) {
-      std::fprintf(stderr, "behave generate: --partner, --modes and --style take one agent recording (IN), got %zu input(s)%s\n",
-                   a.inputs.size(), a.inputs.size() == 1 ? " (a directory)" : "");
-      return 2;
-    }
+    if (const int rc = check_dialogue_inputs("generate", a.inputs)) return rc;
     if (a.smoothing_given && a.smoothing == "paper") {
       std::fprintf(stderr, "behave generate: --smoothing paper filters the whole file afterwards; with --partner, --modes or "
                            "--style the frames are the daemon's: --smoothing causal (the default then) or none\n");

@@ -79,12 +79,7 @@ int run_rules(const RulesArgs& a, const std::string& input, const std::string& o
 
 int run_rules_all(const RulesArgs& a) {
   if (a.dialogue.active()) {
-    std::error_code ec;
-    if (a.inputs.size() != 1 || std::filesystem::is_directory(a.inputs[0], ec)) {
-      std::fprintf(stderr, "behave rules: --partner, --modes and --style take one agent recording (IN), got %zu input(s)%s\n",
-                   a.inputs.size(), a.inputs.size() == 1 ? " (a directory)" : "");
-      return 2;
-    }
+    if (const int rc = check_dialogue_inputs("rules", a.inputs)) return rc;
     core::RulesOptions o;
     o.seed = a.seed;
     core::StreamOptions so;  // the daemon's path: its smoothers, unless --smoothing says otherwise

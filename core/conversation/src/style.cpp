@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include "behave/core/rng.hpp"
+#include "behave/core/rules.hpp"
 
 namespace behave::core {
 namespace {
@@ -21,7 +22,6 @@ constexpr double kFldTauS = 0.05, kFldJerkGain = 2.0;
 constexpr double kOacBaselineS = 1.0;
 constexpr double kThetaHead = 0.05, kThetaGaze = 0.07, kThetaAu = 1.0;
 constexpr float kBlinkThreshold = 1.0f;   // OpenFace's AU45 blink threshold (behaviour-statistics.md)
-constexpr double kExtraBlinkPerMin = 20.0;  // the source's rate, about (rules.hpp default)
 
 enum class Group { head, gaze, eyebrows, mouth, face };
 
@@ -33,8 +33,6 @@ struct Track {
 };
 
 double alpha(double tau) { return tau > 0 ? 1.0 - std::exp(-1.0 / (kFps * tau)) : 1.0; }
-
-bool neutral_params(const Style& s) { return s.neutral(); }
 
 }  // namespace
 
@@ -204,7 +202,7 @@ struct StyleFilter::Impl {
       if (extra_frames < 0 && extra_clock >= extra_target) {
         extra_frames = 0;
         extra_clock = 0;
-        extra_target = -std::log(rng.uniform()) * 60.0 / ((g - 1) * kExtraBlinkPerMin);
+        extra_target = -std::log(rng.uniform()) * 60.0 / ((g - 1) * RulesOptions{}.blink_rate_per_min);
       }
       if (extra_frames >= 0) {
         const int f = extra_frames++;
@@ -230,7 +228,7 @@ struct StyleFilter::Impl {
       const int c = channel_of(i);
       return c >= 0 ? double(x[std::size_t(c)]) - double(n[std::size_t(c)]) : eye[std::size_t(-1 - c)];
     };
-    if (neutral_params(current)) {
+    if (current.neutral()) {
       for (std::size_t i = 0; i < tracks.size(); ++i) follow(tracks[i], input(i));
       in_blink = dropping = false;
       return x;

@@ -94,11 +94,11 @@ constexpr double kOrientP = 0.7;
 // Aversions: the speaking teacher's directions (sideways 45 %, up-sideways 35 %, down 20 %) at a
 // distance of median 9° × lognormal(0, 0.35) in [7°, 16°] from the partner (chosen, within the
 // teacher's [4°, 16°], beyond a face's ±6° at conversational distance so that an aversion leaves
-// the face); refixations on the face every median 0.5 s, N(0, 1.5°) across, N(0, 2.0°) up/down
+// the face); face-scanning saccades every median 0.5 s, N(0, 1.5°) across, N(0, 2.0°) up/down
 // (eyes and mouth of a face: Vatikiotis-Bateson et al. 1998; the teacher's across figure, a
 // listener's smaller vertical one chosen), N(0, 2°) around an aversion.
 constexpr double kAvertMedianDeg = 9.0, kAvertMinDeg = 7.0, kAvertMaxDeg = 16.0;
-constexpr double kRefixMedianS = 0.5, kRefixXDeg = 1.5, kRefixYDeg = 2.0, kRefixAvertDeg = 2.0;
+constexpr double kScanMedianS = 0.5, kScanXDeg = 1.5, kScanYDeg = 2.0, kScanAvertDeg = 2.0;
 constexpr double kFixDriftDeg = 0.3, kFixDriftT1S = 0.4, kFixDriftT2S = 0.05;
 constexpr double kGazeMaxRad = 0.6;
 constexpr double kGazeBlinkMinDeg = 8.0, kGazeBlinkP = 0.2;  // Evinger et al. 1994 (rules.cpp)
@@ -182,7 +182,7 @@ struct ListenerRules::Impl {
 
   // Gaze.
   bool averted = false;
-  double episode_until = 0, next_refix = 0, avert_cx = 0, avert_cy = 0;
+  double episode_until = 0, next_scan = 0, avert_cx = 0, avert_cy = 0;
   Saccade saccade;
   double head_gaze_x = 0, head_gaze_y = 0;
   int side_pref = 1;
@@ -210,7 +210,7 @@ ListenerRules::Impl::Impl(std::uint64_t seed)
   for (auto& f : fix_drift) f = Smooth2(0.0, kFixDriftDeg * kDeg, kFixDriftT1S, kFixDriftT2S, dt, rng_gaze);
   side_pref = rng_gaze.chance(0.5) ? 1 : -1;
   episode_until = rng_gaze.lognormal(kGlanceMeanS * std::exp(-0.5 * kGlanceSigma * kGlanceSigma), kGlanceSigma);
-  next_refix = rng_gaze.lognormal(kRefixMedianS, 0.5);
+  next_scan = rng_gaze.lognormal(kScanMedianS, 0.5);
   blink_target = rng_blink.uniform(0.0, 2.0);
 }
 
@@ -366,15 +366,15 @@ void ListenerRules::Impl::gaze(Mode mode, const EventStyle& st) {
       start_saccade(avert_cx, avert_cy);
     } else {
       episode_until = t + std::max(0.5, lognormal_mean(glance_mean));
-      start_saccade(kRefixXDeg * kDeg * g.normal(), kRefixYDeg * kDeg * g.normal());
+      start_saccade(kScanXDeg * kDeg * g.normal(), kScanYDeg * kDeg * g.normal());
     }
-    next_refix = t + clampd(g.lognormal(kRefixMedianS, 0.5), 0.25, 3.0);
-  } else if (t >= next_refix) {
-    next_refix = t + clampd(g.lognormal(kRefixMedianS, 0.5), 0.25, 3.0);
+    next_scan = t + clampd(g.lognormal(kScanMedianS, 0.5), 0.25, 3.0);
+  } else if (t >= next_scan) {
+    next_scan = t + clampd(g.lognormal(kScanMedianS, 0.5), 0.25, 3.0);
     if (averted)
-      start_saccade(avert_cx + kRefixAvertDeg * kDeg * g.normal(), avert_cy + kRefixAvertDeg * kDeg * g.normal());
+      start_saccade(avert_cx + kScanAvertDeg * kDeg * g.normal(), avert_cy + kScanAvertDeg * kDeg * g.normal());
     else
-      start_saccade(kRefixXDeg * kDeg * g.normal(), kRefixYDeg * kDeg * g.normal());
+      start_saccade(kScanXDeg * kDeg * g.normal(), kScanYDeg * kDeg * g.normal());
   }
 }
 
